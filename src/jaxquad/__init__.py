@@ -1,0 +1,51 @@
+"""jaxquad: a differentiable quadrotor guidance-and-control simulator.
+
+The closed loop of Bouzid et al., "Quadrotor guidance-control for flight like
+nonholonomic vehicles" (as specified in the project's closed-loop model spec): two
+planar guidance laws (eq. 8; eqs. 15-19), an I&I forward-speed controller (eq. 40 and
+its re-derivation), the nonholonomic (eqs. 22-26) or rigid-body (eqs. 20-21) plant, wind
+with gusts, and the ISE cost (eq. 42), integrated by RK4 in one ``lax.scan``.
+
+Where each equation lives:
+    _gains.py       the six tuned gains (Gains)
+    _config.py      every fixed setting (Config, Physical)
+    _paths.py       reference paths and chi_ref, chi_ref_dot, chi_ref_ddot (eqs. 9-14)
+    _wind.py        mean wind + Ornstein-Uhlenbeck gusts
+    _guidance.py    law 1 (eq. 8, 14), law 2 (eqs. 15-19), heading gate
+    _filters.py     third-order command filters
+    _control.py     altitude, roll, yaw, I&I pitch (eqs. 30-40)
+    _dynamics.py    nonholonomic (22-26) and rigid-body (20-21) plants
+    _closed_loop.py the one vector field
+    _cost.py        ISE (eq. 42) and divergence
+    _rollout.py     RK4 scan, rollout, evaluate
+    tuning.py       GA + optax refinement of the gains
+"""
+
+from jaxquad._closed_loop import initial_state, state_size, vector_field
+from jaxquad._config import Config, Physical
+from jaxquad._cost import Costs
+from jaxquad._gains import Gains
+from jaxquad._paths import RefSample, reference, waypoint_path
+from jaxquad._rollout import Trajectory, evaluate, reference_grid, rollout
+from jaxquad._wind import Wind, wind_batch, wind_grid
+
+__all__ = [
+    "Config",
+    "Costs",
+    "Gains",
+    "Physical",
+    "RefSample",
+    "Trajectory",
+    "Wind",
+    "evaluate",
+    "initial_state",
+    "reference",
+    "reference_grid",
+    "rollout",
+    "state_size",
+    "vector_field",
+    "waypoint_path",
+    "wind_batch",
+    "wind_grid",
+]
+__version__ = "0.1.0"

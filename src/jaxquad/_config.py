@@ -1,0 +1,187 @@
+"""Every fixed setting of the closed loop (spec sections 2-10), validated on construction.
+
+``Config`` is a frozen, hashable dataclass registered as a *static* pytree: it has no
+array leaves, so it passes through ``jit``, ``vmap`` and ``grad`` untouched and a jitted
+function compiles once per distinct ``Config``. Physical constants that one may want to
+randomise (mass, inertia, gravity, drag) are also collected by :meth:`Config.physical`
+into :class:`Physical`, a NamedTuple of arrays that can be ``vmap``-ed (domain
+randomisation), gymnax-style.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+PLANTS = ("nonholonomic", "rigid-body")
+WIND_COUPLINGS = ("along-heading", "air-relative")
+LAWS = (1, 2)
+II_FORMS = ("derived", "paper")
+LAW2_STARTS = ("reference", "bumpless")
+BUILTIN_PATHS = ("helix", "figure8", "line")
+
+
+class Physical(NamedTuple):
+    """Vehicle constants (paper Table I, spec section 2), as arrays: vmap-able.
+
+    mass [kg]; ix, iy, iz [kg m^2]; gravity [m/s^2]; drag_x, drag_y, drag_z [1/s]
+    (linear drag per unit mass on the air-relative velocity).
+    """
+
+    mass: Any
+    ix: Any
+    iy: Any
+    iz: Any
+    gravity: Any
+    drag_x: Any
+    drag_y: Any
+    drag_z: Any
+
+
+def _positive(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"config.{name}: must be a number > 0, got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"config.{name}: must be finite and > 0 (accepted range (0, inf)), got {value!r}")
+
+
+def _nonnegative(name: str, value) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"config.{name}: must be a number >= 0, got {value!r}")
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f"config.{name}: must be finite and >= 0 (accepted range [0, inf)), got {value!r}")
+
+
+def _choice(name: str, value, accepted) -> None:
+    if value not in accepted or isinstance(value, bool):
+        shown = ", ".join(repr(a) for a in accepted)
+        raise ValueError(f"config.{name}: unknown value {value!r}; accepted: {shown}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Fixed settings of one closed-loop scenario. All units SI, angles in radians.
+
+    Model options (spec section 1-7): ``plant`` ("nonholonomic" default, "rigid-body"),
+    ``wind_coupling`` ("along-heading" default, "air-relative"; nonholonomic plant only),
+    ``law`` (1: eq. 8, 2: eqs. 15-19), ``ii_form`` ("derived" default, "paper": the
+    printed eq. 40), ``law2_start`` ("reference" default, "bumpless": Delta(t0)).
+
+    Scenario: ``path`` ("helix" default, "figure8", "line", or any callable
+    ``t -> (3,)`` position such as :func:`jaxquad.waypoint_path`), ``path_params``
+    (overrides of a built-in path's parameters, e.g. ``{"radius": 3.0}``),
+    ``initial_offset`` (start position minus p_ref(0) [m]), ``duration`` T [s],
+    ``dt`` [s] (T / dt must be an integer).
+
+    Vehicle (Table I), drag, fixed loop gains (roll, altitude, yaw), command-filter
+    bandwidth ``filter_bandwidth`` [rad/s], heading gate ``v_min`` [m/s], thrust limits
+    (multiples of m g) and the cos floor of the altitude law; divergence limits
+    ``max_position_error`` [m], ``max_tilt`` [rad] and the cost ``penalty`` [m^2].
+    """
+
+    plant: str = "nonholonomic"
+    wind_coupling: str = "along-heading"
+    law: int = 1
+    ii_form: str = "derived"
+    law2_start: str = "reference"
+    path: str | Callable = "helix"
+    path_params: Any = ()
+    initial_offset: tuple = (0.0, 0.0, 0.0)
+    duration: float = 30.0
+    dt: float = 0.005
+    # vehicle, paper Table I; drag per spec section 2
+    mass: float = 0.429
+    ix: float = 0.0022
+    iy: float = 0.0029
+    iz: float = 0.0048
+    gravity: float = 9.81
+    drag_x: float = 0.35
+    drag_y: float = 0.35
+    drag_z: float = 0.10
+    # fixed loop gains, spec section 7
+    kp_phi: float = 225.0
+    kd_phi: float = 30.0
+    kp_z: float = 16.0
+    kd_z: float = 8.0
+    kp_psi: float = 64.0
+    kd_psi: float = 16.0
+    filter_bandwidth: float = 20.0
+    v_min: float = 0.05
+    cos_floor: float = 0.2
+    thrust_min_g: float = 0.1
+    thrust_max_g: float = 3.0
+    # divergence, spec section 8
+    max_position_error: float = 50.0
+    max_tilt: float = 1.4
+    penalty: float = 1e3
+
+    def __post_init__(self):
+        _choice("plant", self.plant, PLANTS)
+        _choice("wind_coupling", self.wind_coupling, WIND_COUPLINGS)
+        _choice("law", self.law, LAWS)
+        _choice("ii_form", self.ii_form, II_FORMS)
+        _choice("law2_start", self.law2_start, LAW2_STARTS)
+        if self.plant == "rigid-body" and self.wind_coupling != "along-heading":
+            raise ValueError(
+                "config.wind_coupling: 'air-relative' applies to plant='nonholonomic' only "
+                "(the rigid-body plant couples wind through its drag)"
+            )
+        if isinstance(self.path, str):
+            _choice("path", self.path, BUILTIN_PATHS)
+        elif not callable(self.path):
+            raise ValueError(f"config.path: must be one of {BUILTIN_PATHS} or a callable t -> (3,)")
+        params = self.path_params
+        if isinstance(params, dict):
+            params = tuple(sorted(params.items()))
+            object.__setattr__(self, "path_params", params)
+        if not isinstance(params, tuple):
+            raise ValueError("config.path_params: must be a mapping of parameter name to number")
+        if params:
+            from jaxquad._paths import check_path_params
+
+            check_path_params(self.path, dict(params))
+        offset = tuple(float(v) for v in self.initial_offset)
+        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+            raise ValueError("config.initial_offset: must be three finite numbers [m]")
+        object.__setattr__(self, "initial_offset", offset)
+        for name in (
+            "duration", "dt", "mass", "ix", "iy", "iz", "gravity", "kp_phi", "kd_phi", "kp_z",
+            "kd_z", "kp_psi", "kd_psi", "filter_bandwidth", "v_min", "cos_floor",
+            "thrust_max_g", "max_position_error", "max_tilt", "penalty",
+        ):  # fmt: skip
+            _positive(name, getattr(self, name))
+        for name in ("drag_x", "drag_y", "drag_z", "thrust_min_g"):
+            _nonnegative(name, getattr(self, name))
+        if self.thrust_min_g >= self.thrust_max_g:
+            raise ValueError("config.thrust_min_g: must be below thrust_max_g")
+        if self.cos_floor > 1:
+            raise ValueError(f"config.cos_floor: accepted range (0, 1], got {self.cos_floor}")
+        ratio = self.duration / self.dt
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ValueError(
+                f"config.duration: duration / dt must be a positive integer, got "
+                f"{self.duration} / {self.dt} = {ratio}"
+            )
+
+    @property
+    def n_steps(self) -> int:
+        """Number of RK4 steps N = T / dt."""
+        return round(self.duration / self.dt)
+
+    def replace(self, **changes) -> Config:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def physical(self, dtype=None) -> Physical:
+        """The vehicle constants as a :class:`Physical` of scalar arrays."""
+        return Physical(*(jnp.asarray(getattr(self, f), dtype=dtype) for f in Physical._fields))
+
+
+FIELDS = tuple(f.name for f in dataclasses.fields(Config))
+
+jax.tree_util.register_static(Config)

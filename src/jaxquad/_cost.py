@@ -1,0 +1,53 @@
+"""Cost (paper eq. 42; spec section 8) and divergence handling. Unbatched.
+
+ISE = (1/T) integral ||p - p_ref||^2 dt (3-D), plus the planar ISE and the heading ISE
+(1/T) integral wrap(psi - chi_ref)^2 dt. The integrals are state accumulators, so RK4
+integrates them to the same order as the motion. A flight diverges when any state is
+non-finite, ||p - p_ref|| > max_position_error or |phi|, |theta| > max_tilt; from then
+on its state is frozen and its costs are the fixed ``penalty``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxquad._guidance import wrap
+
+
+class Costs(NamedTuple):
+    """Costs of one flight (or a batch, with leading axes): ise, ise_planar, ise_heading
+    [m^2, m^2, rad^2] and the ``diverged`` flag (bool)."""
+
+    ise: jax.Array
+    ise_planar: jax.Array
+    ise_heading: jax.Array
+    diverged: jax.Array
+
+
+def cost_integrands(p, psi, ref):
+    """d/dt of the three accumulators: ||e||^2, ||e_xy||^2, wrap(psi - chi_ref)^2, (3,)."""
+    e = p - ref.p
+    planar = e[0] ** 2 + e[1] ** 2
+    return jnp.stack([planar + e[2] ** 2, planar, wrap(psi - ref.chi) ** 2])
+
+
+def is_healthy(x, p, att, ref_p, config):
+    """False when the state is non-finite, too far from the path, or too tilted."""
+    e = p - ref_p
+    return (
+        jnp.all(jnp.isfinite(x))
+        & (e @ e <= config.max_position_error**2)
+        & (jnp.abs(att[0]) <= config.max_tilt)
+        & (jnp.abs(att[1]) <= config.max_tilt)
+    )
+
+
+def final_costs(accumulators, diverged, config) -> Costs:
+    """Accumulators / T, or the penalty where the flight diverged."""
+    ise = accumulators / config.duration
+    pen = jnp.asarray(config.penalty, ise.dtype)
+    ise = jnp.where(diverged, pen, ise)
+    return Costs(ise[0], ise[1], ise[2], diverged)

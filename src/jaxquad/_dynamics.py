@@ -1,0 +1,110 @@
+"""Vehicle dynamics: the two plants of spec section 2. Unbatched.
+
+* nonholonomic (default): the paper's control-oriented model, eqs. 22-26, with the
+  planar velocity along the heading and linear drag; state (9,) =
+  (x, y, z, V, z_dot, theta, theta_dot, psi, psi_dot). With
+  ``wind_coupling="along-heading"`` V is the ground speed V_r and the wind acts through
+  the drag along the heading; with ``"air-relative"`` V is the airspeed V_a and the
+  vehicle drifts with the wind (fixed-wing wind triangle).
+* rigid-body: the 6-DOF model, eqs. 20-21 (no rotor gyroscopic term), with
+  a_aero = -R D R^T (v - w); state (12,) = (p, v, (phi, theta, psi), their rates).
+
+``u = (u1, u2, u3, u4)``: thrust [N] and torques [N m]; ``w``: wind (3,) [m/s].
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class Kinematics(NamedTuple):
+    """What guidance, control and the cost read from a vehicle state (all unbatched).
+
+    p (3,) [m]; vel (3,) inertial velocity [m/s]; att (3,) = (phi, theta, psi);
+    rates (3,) Euler-angle rates [rad/s]; speed: the controller's forward speed [m/s].
+    """
+
+    p: jax.Array
+    vel: jax.Array
+    att: jax.Array
+    rates: jax.Array
+    speed: jax.Array
+
+
+def vehicle_size(config) -> int:
+    return 9 if config.plant == "nonholonomic" else 12
+
+
+def kinematics(v, w, config) -> Kinematics:
+    """Read a vehicle state (9,) or (12,)."""
+    if config.plant == "nonholonomic":
+        x, y, z, speed, z_dot, th, th_dot, psi, psi_dot = v
+        vel = jnp.stack([speed * jnp.cos(psi), speed * jnp.sin(psi), z_dot])
+        if config.wind_coupling == "air-relative":
+            vel = vel + jnp.stack([w[0], w[1], jnp.zeros_like(w[0])])
+        zero = jnp.zeros_like(th)
+        return Kinematics(
+            jnp.stack([x, y, z]), vel, jnp.stack([zero, th, psi]),
+            jnp.stack([zero, th_dot, psi_dot]), speed,
+        )  # fmt: skip
+    p, vel, att, rates = v[0:3], v[3:6], v[6:9], v[9:12]
+    psi = att[2]
+    return Kinematics(p, vel, att, rates, vel[0] * jnp.cos(psi) + vel[1] * jnp.sin(psi))
+
+
+def initial_vehicle(p0, psi0, config):
+    """Hover at p0 with heading psi0, zero velocity, angles and rates (spec section 4)."""
+    z = jnp.zeros_like(psi0)
+    if config.plant == "nonholonomic":
+        return jnp.stack([p0[0], p0[1], p0[2], z, z, z, z, psi0, z])
+    return jnp.concatenate([p0, jnp.zeros(5, p0.dtype), jnp.stack([psi0, z, z, z])])
+
+
+def rotation(att):
+    """Body-to-inertial rotation R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler), (3, 3)."""
+    phi, th, psi = att
+    cf, sf, ct, st, cp, sp = jnp.cos(phi), jnp.sin(phi), jnp.cos(th), jnp.sin(th), jnp.cos(psi), jnp.sin(psi)
+    return jnp.array(
+        [
+            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
+
+
+def vehicle_derivative(v, u, w, phys, config):
+    """d/dt of the vehicle state under inputs u (4,) and wind w (3,)."""
+    u1, u2, u3, u4 = u
+    m = phys.mass
+    if config.plant == "nonholonomic":
+        _, _, _, speed, z_dot, th, th_dot, psi, psi_dot = v
+        c, s = jnp.cos(psi), jnp.sin(psi)
+        if config.wind_coupling == "air-relative":
+            x_dot, y_dot = speed * c + w[0], speed * s + w[1]
+            speed_dot = u1 * jnp.sin(th) / m - phys.drag_x * speed
+        else:  # eq. 26 with drag on the air-relative speed along the heading
+            x_dot, y_dot = speed * c, speed * s
+            speed_dot = u1 * jnp.sin(th) / m - phys.drag_x * (speed - (w[0] * c + w[1] * s))
+        z_ddot = -phys.gravity + u1 * jnp.cos(th) / m - phys.drag_z * (z_dot - w[2])
+        return jnp.stack(
+            [x_dot, y_dot, z_dot, speed_dot, z_ddot, th_dot, u3 / phys.iy, psi_dot, u4 / phys.iz]
+        )  # eqs. 23, 25-26
+    vel, att, rates = v[3:6], v[6:9], v[9:12]
+    r = rotation(att)
+    drag = jnp.stack([phys.drag_x, phys.drag_y, phys.drag_z])
+    a_aero = -r @ (drag * (r.T @ (vel - w)))
+    acc = u1 * r[:, 2] / m + a_aero + jnp.stack([0.0, 0.0, -phys.gravity]).astype(vel.dtype)  # eq. 20
+    phi_d, th_d, psi_d = rates
+    ix, iy, iz = phys.ix, phys.iy, phys.iz
+    ang = jnp.stack(
+        [
+            th_d * psi_d * (iy - iz) / ix + u2 / ix,
+            phi_d * psi_d * (iz - ix) / iy + u3 / iy,
+            phi_d * th_d * (ix - iy) / iz + u4 / iz,
+        ]
+    )  # eq. 21 with J_r Omega_r = 0
+    return jnp.concatenate([vel, acc, rates, ang])

@@ -1,0 +1,74 @@
+"""Planar guidance laws (paper section III-B; spec section 5). Unbatched.
+
+eps = p_xy - p_ref_xy (2,), S = [[0, chi_ref_dot], [-chi_ref_dot, 0]]. In the plane S
+commutes with R_ref, so the paper's frame algebra reduces to:
+
+* law 1, eq. 8 with Lambda_i of eq. 14: V_c = V_ref - (lambda_v I + S) eps;
+* law 2, eqs. 15-19: V_c = V_ref - M_i eps - A_i q + Delta0, q_dot = eps, with
+  M_i = mu_v I + 2 S and A_i = alpha_v I + mu_v S + S^2 + S_dot (the paper's printed
+  lower-right entry of A_i carries a spurious -chi_ref_ddot; see the spec).
+
+The commands for the controller are ||V_c|| and a gated heading-filter input that is
+NaN-free in value and gradient at V_c = 0.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+
+def _skew_apply(c, e):
+    """S e for S = [[0, c], [-c, 0]]."""
+    return jnp.stack([c * e[1], -c * e[0]])
+
+
+def law1_velocity(eps, ref, gains):
+    """Eq. 8: V_c = V_ref - Lambda_i eps, Lambda_i = [[lambda_v, chi_dot], [-chi_dot, lambda_v]]."""
+    return ref.v[:2] - gains.lambda_v * eps - _skew_apply(ref.chi_dot, eps)
+
+
+def law2_matrices_apply(eps, q, ref, gains):
+    """M_i eps + A_i q, with M_i and A_i of eqs. 16-17 (corrected A_i)."""
+    cd, cdd = ref.chi_dot, ref.chi_ddot
+    m_eps = gains.mu_v * eps + 2 * _skew_apply(cd, eps)
+    a_q = (gains.alpha_v - cd**2) * q + _skew_apply(gains.mu_v * cd + cdd, q)
+    return m_eps + a_q
+
+
+def law2_velocity(eps, q, ref, gains, delta0):
+    """Eq. 19: V_c = V_ref - M_i eps - A_i integral(eps) + Delta0."""
+    return ref.v[:2] - law2_matrices_apply(eps, q, ref, gains) + delta0
+
+
+def law2_delta0(eps0, v_xy0, ref0, gains, start: str):
+    """Delta(t0) of eq. 19: 0 ("reference") or v_xy(0) - V_ref(0) + M_i(0) eps(0) ("bumpless")."""
+    if start == "reference":
+        return jnp.zeros_like(eps0)
+    return v_xy0 - ref0.v[:2] + law2_matrices_apply(eps0, jnp.zeros_like(eps0), ref0, gains)
+
+
+def commanded_velocity(eps, q, ref, gains, delta0, law: int):
+    """The law's planar velocity command V_c (2,) [m/s]."""
+    if law == 1:
+        return law1_velocity(eps, ref, gains)
+    return law2_velocity(eps, q, ref, gains, delta0)
+
+
+def wrap(a):
+    """Angle to (-pi, pi]: atan2(sin a, cos a)."""
+    return jnp.arctan2(jnp.sin(a), jnp.cos(a))
+
+
+def speed_and_heading_input(v_c, h, v_min):
+    """||V_c|| and the heading-filter input h + sigma wrap(chi_c - h) (spec section 5).
+
+    sigma = ||V_c||^2 / (||V_c||^2 + v_min^2) holds the heading below v_min. Both outputs
+    and their gradients are finite at V_c = 0 (the double-``where`` guard).
+    """
+    n2 = v_c @ v_c
+    ok = n2 > 0
+    safe = jnp.where(ok, v_c, jnp.stack([jnp.ones_like(n2), jnp.zeros_like(n2)]))
+    speed = jnp.where(ok, jnp.sqrt(jnp.where(ok, n2, 1.0)), 0.0)
+    chi_c = jnp.arctan2(safe[1], safe[0])
+    sigma = n2 / (n2 + v_min**2)
+    return speed, h + sigma * wrap(chi_c - h)

@@ -1,0 +1,174 @@
+"""Wind: a mean lateral wind plus Ornstein-Uhlenbeck gusts (spec section 3).
+
+    w(t) = W (cos beta_w, sin beta_w, 0) + g(t)
+
+g(t) is three independent first-order Gauss-Markov processes (the first-order form of
+the Dryden model near the ground), sigma = (I_h W, I_h W, I_v W), correlation times
+tau = (L_h, L_h, L_v) / max(W, 1 m/s), sampled on the rollout's time grid with the exact
+discretisation g_{k+1} = a g_k + sigma sqrt(1 - a^2) n_k, a = exp(-dt / tau),
+g_0 ~ N(0, sigma^2). n_k is drawn from ``fold_in(split(key)[1], k)``, so the gusts of a
+realisation depend only on its key and grid (common random numbers), and the rollout
+can draw them step by step without storing a (N+1, 3) grid per flight. Between grid
+points the wind is linear in time.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+LENGTH_SCALE_H = 15.0  # L_h [m]
+LENGTH_SCALE_V = 2.0  # L_v [m]
+
+
+class Wind(NamedTuple):
+    """One wind realisation (or a batch, with leading axes on every leaf).
+
+    speed: mean speed W [m/s] >= 0; direction: beta_w [rad] (pi/2 = +Y);
+    intensity_h, intensity_v: turbulence intensities I_h, I_v (sigma = I W);
+    key: PRNG key (uint32 (..., 2)) of the gusts.
+    """
+
+    speed: jax.Array
+    direction: jax.Array
+    intensity_h: jax.Array
+    intensity_v: jax.Array
+    key: jax.Array
+
+    @classmethod
+    def create(cls, speed=0.0, direction=math.pi / 2, turbulence=0.2, intensity_v=None, seed=0):
+        """One realisation; ``turbulence`` is I_h, and I_v defaults to I_h / 2."""
+        iv = turbulence / 2 if intensity_v is None else intensity_v
+        w = cls(
+            jnp.asarray(speed, dtype=float),
+            jnp.asarray(direction, dtype=float),
+            jnp.asarray(turbulence, dtype=float),
+            jnp.asarray(iv, dtype=float),
+            jax.random.PRNGKey(seed),
+        )
+        check_wind(w)
+        return w
+
+    @classmethod
+    def calm(cls) -> Wind:
+        """No wind at all."""
+        return cls.create(0.0, turbulence=0.0)
+
+
+def wind_batch(mean_speeds, seeds, direction=math.pi / 2, turbulence=0.2, intensity_v=None) -> Wind:
+    """Every mean speed with every seed: a ``Wind`` with one leading axis of
+    ``len(mean_speeds) * len(seeds)``, speed-major (index = i_speed * n_seeds + i_seed)."""
+    speeds = np.asarray(mean_speeds, dtype=np.float64).reshape(-1)
+    seeds = np.asarray(seeds).reshape(-1)
+    if speeds.size == 0 or seeds.size == 0:
+        raise ValueError("wind_batch: mean_speeds and seeds must be non-empty")
+    if seeds.dtype.kind not in "iu":
+        raise ValueError("wind_batch.seeds: must be integers")
+    iv = turbulence / 2 if intensity_v is None else intensity_v
+    sp = np.repeat(speeds, seeds.size)
+    sd = np.tile(seeds, speeds.size)
+    n = sp.size
+    w = Wind(
+        jnp.asarray(sp, dtype=float),
+        jnp.full((n,), direction, dtype=float),
+        jnp.full((n,), turbulence, dtype=float),
+        jnp.full((n,), iv, dtype=float),
+        jax.vmap(jax.random.PRNGKey)(jnp.asarray(sd)),
+    )
+    check_wind(w)
+    return w
+
+
+def check_wind(wind: Wind) -> tuple[int, ...]:
+    """Validate a (possibly batched) wind; returns its batch shape.
+
+    Raises ``ValueError`` naming the field for negative or non-finite speeds and
+    intensities, non-finite directions, or leaves whose leading shapes disagree.
+    """
+    if not isinstance(wind, Wind):
+        raise ValueError(f"wind: expected a jaxquad.Wind, got {type(wind).__name__}")
+    shape = jnp.shape(wind.speed)
+    for name in ("direction", "intensity_h", "intensity_v"):
+        if jnp.shape(getattr(wind, name)) != shape:
+            raise ValueError(
+                f"wind.{name}: batch shape {jnp.shape(getattr(wind, name))} does not match "
+                f"wind.speed's {shape}"
+            )
+    key_shape = jnp.shape(wind.key)
+    if key_shape != (*shape, 2):
+        raise ValueError(f"wind.key: expected shape {(*shape, 2)} (uint32 PRNG keys), got {key_shape}")
+    for name, lo in (("speed", 0), ("intensity_h", 0), ("intensity_v", 0), ("direction", None)):
+        value = getattr(wind, name)
+        if isinstance(value, jax.core.Tracer):
+            continue
+        arr = np.asarray(value)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"wind.{name}: must be finite")
+        if lo is not None and np.any(arr < lo):
+            raise ValueError(f"wind.{name}: must be >= 0 (accepted range [0, inf)), got {arr.min()}")
+    return shape
+
+
+class GustParams(NamedTuple):
+    """Per-realisation gust constants on grid step dt: mean wind (3,), OU a (3,) and
+    b = sigma sqrt(1 - a^2) (3,), sigma (3,), and the key the step noises come from."""
+
+    mean: jax.Array
+    a: jax.Array
+    b: jax.Array
+    sigma: jax.Array
+    step_key: jax.Array
+    init_key: jax.Array
+
+
+def gust_params(wind: Wind, dt: float, dtype) -> GustParams:
+    """Mean wind vector and OU coefficients a = exp(-dt/tau), b = sigma sqrt(1 - a^2)."""
+    speed = jnp.asarray(wind.speed, dtype)
+    beta = jnp.asarray(wind.direction, dtype)
+    mean = jnp.stack([speed * jnp.cos(beta), speed * jnp.sin(beta), jnp.zeros_like(speed)])
+    sig_h = jnp.asarray(wind.intensity_h, dtype) * speed
+    sig_v = jnp.asarray(wind.intensity_v, dtype) * speed
+    sigma = jnp.stack([sig_h, sig_h, sig_v])
+    va = jnp.maximum(speed, 1.0)
+    tau = jnp.stack([LENGTH_SCALE_H / va, LENGTH_SCALE_H / va, LENGTH_SCALE_V / va])
+    a = jnp.exp(-dt / tau)
+    init_key, step_key = jax.random.split(wind.key)
+    return GustParams(mean, a, sigma * jnp.sqrt(1 - a**2), sigma, step_key, init_key)
+
+
+def gust_initial(gp: GustParams):
+    """g_0 ~ N(0, sigma^2) (stationary start), (3,)."""
+    return gp.sigma * jax.random.normal(gp.init_key, (3,), gp.sigma.dtype)
+
+
+def gust_next(g, k, gp: GustParams):
+    """g_{k+1} = a g_k + sigma sqrt(1 - a^2) n_k, n_k ~ N(0, I) from fold_in(step_key, k)."""
+    n_k = jax.random.normal(jax.random.fold_in(gp.step_key, k), (3,), gp.sigma.dtype)
+    return gp.a * g + gp.b * n_k
+
+
+def wind_grid(wind: Wind, config, dtype=None) -> jax.Array:
+    """The wind w(t_k) on the rollout's grid, k = 0..N: (N+1, 3) [m/s]. Unbatched."""
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    gp = gust_params(wind, config.dt, dtype)
+
+    def step(g, k):
+        g_next = gust_next(g, k, gp)
+        return g_next, g_next
+
+    g0 = gust_initial(gp)
+    _, gs = jax.lax.scan(step, g0, jnp.arange(config.n_steps))
+    return gp.mean + jnp.concatenate([g0[None], gs])
+
+
+def wind_at(t, grid, dt):
+    """Linear interpolation of a (N+1, 3) grid at scalar time t (clamped at the ends)."""
+    n = grid.shape[0] - 1
+    s = jnp.clip(t / dt, 0.0, n)
+    i = jnp.clip(jnp.floor(s).astype(jnp.int32), 0, n - 1)
+    f = s - i
+    return grid[i] * (1 - f) + grid[i + 1] * f
