@@ -63,7 +63,8 @@ class Trajectory(NamedTuple):
 
 
 def _dtype_of(gains):
-    return jnp.result_type(*jax.tree.leaves(gains))
+    """The rollout's dtype: the gains' floating dtype (integers promote to the default float)."""
+    return jnp.result_type(*jax.tree.leaves(gains), float)
 
 
 def reference_grid(config: Config, dtype):

@@ -8,7 +8,9 @@ tau = (L_h, L_h, L_v) / max(W, 1 m/s), sampled on the rollout's time grid with t
 discretisation g_{k+1} = a g_k + sigma sqrt(1 - a^2) n_k, a = exp(-dt / tau),
 g_0 ~ N(0, sigma^2). n_k is drawn from ``fold_in(split(key)[1], k)``, so the gusts of a
 realisation depend only on its key and grid (common random numbers), and the rollout
-can draw them step by step without storing a (N+1, 3) grid per flight. Between grid
+can draw them step by step without storing a (N+1, 3) grid per flight. The normals are
+drawn in float32 whatever the rollout's dtype, so float32 and float64 rollouts fly the
+same gusts. Between grid
 points the wind is linear in time.
 """
 
@@ -142,12 +144,13 @@ def gust_params(wind: Wind, dt: float, dtype) -> GustParams:
 
 def gust_initial(gp: GustParams):
     """g_0 ~ N(0, sigma^2) (stationary start), (3,)."""
-    return gp.sigma * jax.random.normal(gp.init_key, (3,), gp.sigma.dtype)
+    return gp.sigma * jax.random.normal(gp.init_key, (3,), jnp.float32).astype(gp.sigma.dtype)
 
 
 def gust_next(g, k, gp: GustParams):
     """g_{k+1} = a g_k + sigma sqrt(1 - a^2) n_k, n_k ~ N(0, I) from fold_in(step_key, k)."""
-    n_k = jax.random.normal(jax.random.fold_in(gp.step_key, k), (3,), gp.sigma.dtype)
+    n_k = jax.random.normal(jax.random.fold_in(gp.step_key, k), (3,), jnp.float32)
+    n_k = n_k.astype(gp.sigma.dtype)
     return gp.a * g + gp.b * n_k
 
 

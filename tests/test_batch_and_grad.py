@@ -1,0 +1,123 @@
+"""Batching, gradients and NaN safety of the rollout."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxquad as jq
+
+GAINS = jq.Gains.paper()
+FLY2 = GAINS._replace(mu_v=jnp.asarray(5.0))  # law 2 flies with mu_v = 5
+CFG1 = jq.Config(law=1, duration=2.0, dt=0.01)
+CFG2 = CFG1.replace(law=2)
+WINDS = jq.wind_batch([1.0, 5.0], [0, 1], turbulence=0.2)
+
+
+def _batch_mean(cfg):
+    return jax.jit(lambda g: jq.evaluate(g, cfg, WINDS).ise.mean())
+
+
+@pytest.mark.parametrize("cfg, gains", [(CFG1, GAINS), (CFG2, FLY2)], ids=["law1", "law2"])
+def test_gradient_matches_central_differences(cfg, gains):
+    f = _batch_mean(cfg)
+    grad = jax.grad(f)(gains)
+    unused = {"alpha_v", "mu_v"} if cfg.law == 1 else {"lambda_v"}
+    for name in gains._fields:
+        g = float(getattr(grad, name))
+        if name in unused:
+            assert g == 0.0, name
+            continue
+        x = float(getattr(gains, name))
+        h = 1e-5 * x
+        up = f(gains._replace(**{name: jnp.asarray(x + h)}))
+        dn = f(gains._replace(**{name: jnp.asarray(x - h)}))
+        fd = float((up - dn) / (2 * h))
+        assert g == pytest.approx(fd, rel=1e-5), name
+
+
+def test_evaluate_equals_loop_of_rollouts():
+    costs = jq.evaluate(GAINS, CFG1, WINDS)
+    for i in range(WINDS.speed.shape[0]):
+        w = jax.tree.map(lambda a, i=i: a[i], WINDS)
+        tr = jq.rollout(GAINS, CFG1, w)
+        assert float(costs.ise[i]) == pytest.approx(float(tr.ise), rel=1e-12)
+        assert float(costs.ise_planar[i]) == pytest.approx(float(tr.ise_planar), rel=1e-12)
+        assert float(costs.ise_heading[i]) == pytest.approx(float(tr.ise_heading), rel=1e-12)
+
+
+def test_batched_gains_and_vmap_agree():
+    batch = jax.tree.map(lambda a: jnp.stack([a, 1.3 * a]), GAINS)
+    both = jq.evaluate(batch, CFG1, WINDS)
+    assert both.ise.shape == (2, 4)
+    vm = jax.vmap(lambda g: jq.evaluate(g, CFG1, WINDS).ise)(batch)
+    np.testing.assert_allclose(both.ise, vm, rtol=1e-12)
+    np.testing.assert_allclose(both.ise[0], jq.evaluate(GAINS, CFG1, WINDS).ise, rtol=1e-12)
+    # multi-axis wind batches keep their shape
+    w2 = jax.tree.map(lambda a: a.reshape(2, 2, *a.shape[1:]), WINDS)
+    assert jq.evaluate(GAINS, CFG1, w2).ise.shape == (2, 2)
+
+
+def test_mixed_healthy_and_diverged_batch():
+    """A flight in a 300 m/s wind diverges; its neighbours keep their own values, and the
+    batch gradient stays finite."""
+    winds = jq.wind_batch([1.0, 300.0, 5.0], [0], turbulence=0.0)
+    mixed = jq.evaluate(GAINS, CFG1, winds)
+    assert mixed.diverged.tolist() == [False, True, False]
+    assert float(mixed.ise[1]) == CFG1.penalty
+    for i in (0, 2):
+        w = jax.tree.map(lambda a, i=i: a[i : i + 1], winds)
+        alone = jq.evaluate(GAINS, CFG1, w)
+        assert float(alone.ise[0]) == float(mixed.ise[i])
+    grad = jax.grad(lambda g: jq.evaluate(g, CFG1, winds).ise.sum())(GAINS)
+    assert all(np.isfinite(float(v)) for v in grad)
+    tr = jq.rollout(GAINS, CFG1, jax.tree.map(lambda a: a[1], winds))
+    assert bool(tr.diverged) and 0 < float(tr.diverged_at) < CFG1.duration
+    assert np.all(np.isfinite(np.asarray(tr.position)))
+    # frozen after divergence
+    k = int(round(float(tr.diverged_at) / CFG1.dt))
+    np.testing.assert_array_equal(tr.position[k], tr.position[-1])
+
+
+def test_diverging_gains_give_finite_gradient():
+    """Law 2 with the paper's gains diverges (spec section 5): penalty, zero gradient."""
+    cfg = jq.Config(law=2, duration=16.0, dt=0.02)
+    winds = jq.wind_batch([0.0], [0], turbulence=0.0)
+    c = jq.evaluate(GAINS, cfg, winds)
+    assert bool(c.diverged[0]) and float(c.ise[0]) == cfg.penalty
+    grad = jax.grad(lambda g: jq.evaluate(g, cfg, winds).ise.sum())(GAINS)
+    assert all(float(v) == 0.0 for v in grad)
+
+
+def test_zero_velocity_command_is_nan_free():
+    """Bumpless law-2 start: V_c(0) = v_xy(0) = 0 at hover, the heading gate's corner."""
+    cfg = CFG2.replace(law2_start="bumpless")
+    tr = jq.rollout(FLY2, cfg, jq.Wind.calm())
+    assert float(tr.speed_command[0]) == 0.0
+    assert np.all(np.isfinite(np.asarray(tr.position))) and not bool(tr.diverged)
+    grad = jax.grad(lambda g: jq.evaluate(g, cfg, WINDS).ise.mean())(FLY2)
+    assert all(np.isfinite(float(v)) and float(v) != 0.0 for v in (grad.alpha_v, grad.mu_v))
+    from jaxquad._guidance import speed_and_heading_input
+
+    jac = jax.jacfwd(lambda v: jnp.stack(speed_and_heading_input(v, 0.3, 0.05)))(jnp.zeros(2))
+    assert np.all(np.isfinite(np.asarray(jac)))
+
+
+def test_float32_keeps_its_dtype_and_agrees():
+    g32 = jq.Gains.paper(jnp.float32)
+    c32 = jq.evaluate(g32, CFG1, WINDS)
+    c64 = jq.evaluate(GAINS, CFG1, WINDS)
+    assert c32.ise.dtype == jnp.float32 and c64.ise.dtype == jnp.float64
+    np.testing.assert_allclose(c32.ise, c64.ise, rtol=2e-3)
+    tr = jq.rollout(g32, CFG1)
+    assert tr.position.dtype == jnp.float32
+
+
+def test_rigid_body_diverges_on_default_path_but_flies_gentle_turns():
+    """Spec section 1: with roll at zero the rigid-body plant builds side-slip in turns."""
+    cfg = jq.Config(plant="rigid-body", duration=20.0, dt=0.01)
+    assert bool(jq.rollout(GAINS, cfg).diverged)
+    gentle = cfg.replace(path_params={"radius": 10.0, "omega": 0.1})
+    tr = jq.rollout(GAINS, gentle)
+    assert not bool(tr.diverged) and float(tr.ise) < 1.0
+    assert np.abs(np.asarray(tr.attitude[:, 0])).max() < 1e-6  # roll held at zero
