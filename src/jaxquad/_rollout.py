@@ -14,11 +14,13 @@ in the dtype of the gains (float32 or float64); the library never switches x64 o
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.sharding import AxisType, NamedSharding, PartitionSpec
 
 from jaxquad._closed_loop import field, initial_state, split
 from jaxquad._config import Config, Physical
@@ -185,15 +187,37 @@ def rollout(gains: Gains, config: Config, wind: Wind | None = None, phys: Physic
     return _rollout_jit(gains, config, wind, config.physical(dtype) if phys is None else phys)
 
 
+@functools.cache
+def batch_sharding() -> NamedSharding | None:
+    """Sharding of the flat wind-batch axis over all devices (None on one device)."""
+    if jax.device_count() == 1:
+        return None
+    mesh = jax.make_mesh((jax.device_count(),), ("batch",), axis_types=(AxisType.Auto,))
+    return NamedSharding(mesh, PartitionSpec("batch"))
+
+
 @jax.jit
 def _evaluate_jit(gains, config, winds, phys):
     def one(g, w):
         return _simulate(g, config, w, phys, record=False)[0]
 
+    sharding = batch_sharding()
+    if sharding is not None:
+        winds = jax.lax.with_sharding_constraint(winds, sharding)
     over_winds = jax.vmap(one, in_axes=(None, 0))
     if jnp.ndim(gains.lambda_v) == 0:
-        return over_winds(gains, winds)
-    return jax.vmap(over_winds, in_axes=(0, None))(gains, winds)
+        costs = over_winds(gains, winds)
+    else:
+        costs = jax.vmap(over_winds, in_axes=(0, None))(gains, winds)
+    return costs
+
+
+def _pad_to_devices(flat_w):
+    """Repeat the last wind so the flat batch divides evenly across devices."""
+    pad = -jnp.shape(flat_w.speed)[0] % jax.device_count()
+    if pad == 0:
+        return flat_w
+    return jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), flat_w)
 
 
 def evaluate(gains: Gains, config: Config, winds: Wind, phys: Physical | None = None) -> Costs:
@@ -203,11 +227,14 @@ def evaluate(gains: Gains, config: Config, winds: Wind, phys: Physical | None = 
     :func:`jaxquad.wind_batch`); ``gains``: scalar leaves, or leaves with common batch
     axes G (every gain set flies every wind, with the same gusts). Returns
     :class:`Costs` with leading axes G + L. Differentiable in the gains; safe under
-    ``vmap`` and ``grad`` (the input checks skip traced values).
+    ``vmap`` and ``grad`` (the input checks skip traced values). With more than one
+    device the wind batch is sharded across ``jax.devices()`` automatically.
     """
     gshape, wshape = _check_inputs(gains, config, winds)
     flat_w = jax.tree.map(lambda a: jnp.reshape(a, (-1, *jnp.shape(a)[len(wshape) :])), winds)
+    n_w = jnp.shape(flat_w.speed)[0]
+    flat_w = _pad_to_devices(flat_w)
     flat_g = gains if gshape == () else jax.tree.map(lambda a: jnp.reshape(a, (-1,)), gains)
     dtype = _dtype_of(gains)
     costs = _evaluate_jit(flat_g, config, flat_w, config.physical(dtype) if phys is None else phys)
-    return jax.tree.map(lambda a: jnp.reshape(a, (*gshape, *wshape)), costs)
+    return jax.tree.map(lambda a: jnp.reshape(a[..., :n_w], (*gshape, *wshape)), costs)

@@ -1,0 +1,54 @@
+"""Per-mean-speed summaries of a batch of costs (used by the CLI, tuning and results)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+import jaxquad as jq
+
+
+def summarize(costs, law, speeds, n_seeds) -> list[dict]:
+    """Rows {law, wind_speed, ise_mean, ise_std, n_seeds, n_diverged} from costs of a
+    ``wind_batch(speeds, seeds)`` batch (speed-major). Mean and std are over the seeds
+    that flew; diverged seeds are counted, never averaged (None if none flew)."""
+    ise = np.asarray(costs.ise, dtype=np.float64).reshape(len(speeds), n_seeds)
+    div = np.asarray(costs.diverged).reshape(len(speeds), n_seeds)
+    rows = []
+    for i, w in enumerate(speeds):
+        ok = ise[i][~div[i]]
+        rows.append(
+            {
+                "law": law,
+                "wind_speed": float(w),
+                "ise_mean": float(ok.mean()) if ok.size else None,
+                "ise_std": float(ok.std()) if ok.size else None,
+                "n_seeds": int(n_seeds),
+                "n_diverged": int(div[i].sum()),
+            }
+        )
+    return rows
+
+
+def evaluate_table(gains, config, laws, speeds, seeds, turbulence, direction=math.pi / 2):
+    """Evaluate ``gains`` for each law on wind_batch(speeds, seeds): summary rows."""
+    winds = jq.wind_batch(speeds, seeds, direction=direction, turbulence=turbulence)
+    rows = []
+    for law in laws:
+        costs = jq.evaluate(gains, config.replace(law=law), winds)
+        rows += summarize(costs, law, speeds, len(seeds))
+    return rows
+
+
+def format_rows(rows) -> str:
+    """A small fixed-width table of summary rows."""
+    lines = [f"{'law':>4} {'W [m/s]':>8} {'ISE mean':>12} {'ISE std':>11} {'seeds':>6} {'diverged':>9}"]
+    for r in rows:
+        mean = "diverged" if r["ise_mean"] is None else f"{r['ise_mean']:.5g}"
+        std = "-" if r["ise_std"] is None else f"{r['ise_std']:.3g}"
+        lines.append(
+            f"{r['law']:>4} {r['wind_speed']:>8g} {mean:>12} {std:>11} {r['n_seeds']:>6} "
+            f"{r['n_diverged']:>9}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,246 @@
+"""The ``jaxquad`` command: simulate, evaluate, tune, reproduce, bench.
+
+Bad input prints one line to stderr and exits with status 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A user error: reported as one line on stderr, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _add_scenario_flags(p):
+    g = p.add_argument_group("scenario (Config fields; defaults from the spec)")
+    g.add_argument("--plant", choices=["nonholonomic", "rigid-body"])
+    g.add_argument("--wind-coupling", choices=["along-heading", "air-relative"])
+    g.add_argument("--ii-form", choices=["derived", "paper"])
+    g.add_argument("--law2-start", choices=["reference", "bumpless"])
+    g.add_argument("--path", choices=["helix", "figure8", "line"])
+    g.add_argument("--duration", type=float, help="T [s]")
+    g.add_argument("--dt", type=float, help="RK4 step [s]; T / dt must be an integer")
+    g.add_argument("--gains", default="paper", help="'paper' or a JSON file {field: value}")
+    g.add_argument(
+        "--gain", action="append", default=[], metavar="NAME=VALUE", help="override one gain"
+    )
+    g.add_argument("--wind-direction", type=float, default=math.pi / 2, help="beta_w [rad]")
+    g.add_argument("--x64", action="store_true", help="compute in float64")
+
+
+def _config_from(args, **extra):
+    from jaxquad import Config
+
+    keys = ("plant", "wind_coupling", "ii_form", "law2_start", "path", "duration", "dt")
+    kw = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
+    kw.update(extra)
+    return Config(**kw)
+
+
+def load_gains(spec: str, overrides=()):
+    """'paper' or a JSON file of {Gains field: value}, then NAME=VALUE overrides."""
+    from jaxquad import Gains
+
+    if spec == "paper":
+        values = {}
+    else:
+        try:
+            with open(spec) as fh:
+                values = json.load(fh)
+        except OSError as e:
+            raise UsageError(f"--gains: cannot read {spec!r}: {e.strerror}") from None
+        except json.JSONDecodeError as e:
+            raise UsageError(f"--gains: {spec!r} is not valid JSON ({e.msg})") from None
+        if not isinstance(values, dict):
+            raise UsageError(f"--gains: {spec!r} must hold a JSON object of gains")
+    for item in overrides:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"--gain: expected NAME=VALUE, got {item!r}")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--gain: {name.strip()} must be a number, got {value!r}") from None
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise UsageError(f"gains.{name}: must be a number, got {value!r}")
+    gains = Gains.from_dict(values)
+    from jaxquad._gains import check_gains
+
+    check_gains(gains)
+    return gains
+
+
+def _parse_list(text, name, kind=float):
+    try:
+        return [kind(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UsageError(f"--{name}: expected a comma-separated list, got {text!r}") from None
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'0-15' or '0,3,7' (ranges inclusive) -> list of ints."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        lo, sep, hi = part.partition("-")
+        try:
+            out += list(range(int(lo), int(hi) + 1)) if sep else [int(part)]
+        except ValueError:
+            raise UsageError(f"--seeds: expected e.g. 0-15 or 0,1,2, got {text!r}") from None
+    if not out or min(out) < 0:
+        raise UsageError(f"--seeds: need non-negative integers, got {text!r}")
+    return out
+
+
+def _cmd_simulate(args):
+    import jax
+
+    import jaxquad as jq
+
+    if args.law not in (1, 2):
+        raise UsageError(f"--law: accepted 1 or 2, got {args.law}")
+    cfg = _config_from(args, law=args.law)
+    gains = load_gains(args.gains, args.gain)
+    wind = jq.Wind.create(args.wind_speed, args.wind_direction, args.turbulence, seed=args.seed)
+    t0 = time.perf_counter()
+    tr = jax.block_until_ready(jq.rollout(gains, cfg, wind))
+    wall = time.perf_counter() - t0
+    out = {
+        "ise": float(tr.ise),
+        "ise_planar": float(tr.ise_planar),
+        "ise_heading": float(tr.ise_heading),
+        "diverged": bool(tr.diverged),
+        "diverged_at": None if not bool(tr.diverged) else float(tr.diverged_at),
+        "settings": {
+            "config": settings_of(cfg),
+            "gains": gains.to_dict(),
+            "wind": {
+                "speed": args.wind_speed,
+                "direction": args.wind_direction,
+                "intensity_h": args.turbulence,
+                "intensity_v": args.turbulence / 2,
+                "seed": args.seed,
+            },
+            "dtype": str(tr.ise.dtype),
+        },
+        "wall_seconds": wall,
+    }
+    if args.plot:
+        from jaxquad import plots
+
+        title = f"law {args.law}, W = {args.wind_speed:g} m/s, ISE = {out['ise']:.4g} m^2"
+        plots.flight_figure([("flown", tr)], title, args.plot)
+    if args.json:
+        print(json.dumps(out))
+        return
+    state = f"DIVERGED at t = {out['diverged_at']:.2f} s" if out["diverged"] else "flew"
+    print(
+        f"law {args.law} on {cfg.plant} plant, {cfg.path} path, {cfg.duration:g} s at dt = "
+        f"{cfg.dt:g} s, wind {args.wind_speed:g} m/s (I_h {args.turbulence:g}, seed {args.seed}): "
+        f"{state}"
+    )
+    print(
+        f"ISE {out['ise']:.6g} m^2 (planar {out['ise_planar']:.6g} m^2, heading "
+        f"{out['ise_heading']:.6g} rad^2); {wall:.2f} s wall incl. compile"
+    )
+
+
+def settings_of(cfg) -> dict:
+    """A JSON-able dict of a Config's fields."""
+    import dataclasses
+
+    out = {}
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        if f.name == "path" and not isinstance(v, str):
+            v = repr(v)
+        elif f.name == "path_params":
+            v = dict(v)
+        elif isinstance(v, tuple):
+            v = list(v)
+        out[f.name] = v
+    return out
+
+
+def _cmd_evaluate(args):
+    from jaxquad._summary import evaluate_table, format_rows
+
+    laws = {"1": [1], "2": [2], "both": [1, 2]}.get(args.law)
+    if laws is None:
+        raise UsageError(f"--law: accepted 1, 2 or both, got {args.law!r}")
+    speeds = _parse_list(args.wind_speeds, "wind-speeds")
+    if not speeds:
+        raise UsageError("--wind-speeds: need at least one speed")
+    seeds = parse_seeds(args.seeds)
+    cfg = _config_from(args)
+    gains = load_gains(args.gains, args.gain)
+    rows = evaluate_table(gains, cfg, laws, speeds, seeds, args.turbulence, args.wind_direction)
+    print(json.dumps(rows) if args.json else format_rows(rows))
+
+
+def build_parser():
+    p = _Parser(prog="jaxquad", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    s = sub.add_parser("simulate", help="fly one flight and print its ISE")
+    s.add_argument("--law", type=int, default=1, help="1 (eq. 8) or 2 (eqs. 15-19)")
+    s.add_argument("--wind-speed", type=float, default=0.0, help="mean speed W [m/s]")
+    s.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
+    s.add_argument("--seed", type=int, default=0, help="gust seed")
+    s.add_argument("--json", action="store_true", help="one JSON object")
+    s.add_argument("--plot", metavar="FILE.png", help="draw paths and errors")
+    _add_scenario_flags(s)
+    s.set_defaults(func=_cmd_simulate)
+
+    e = sub.add_parser("evaluate", help="evaluate a gain set on a wind batch")
+    e.add_argument("--law", default="both", help="1, 2 or both")
+    e.add_argument("--wind-speeds", default="0,1,5,10", help="comma-separated [m/s]")
+    e.add_argument("--seeds", default="0-15", help="gust seeds, e.g. 0-15")
+    e.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
+    e.add_argument("--json", action="store_true", help="one JSON list of rows")
+    _add_scenario_flags(e)
+    e.set_defaults(func=_cmd_evaluate)
+
+    from jaxquad import bench, reproduce, tuning
+
+    tuning.add_cli(sub)
+    reproduce.add_cli(sub)
+    bench.add_cli(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        if getattr(args, "x64", False):
+            import jax
+
+            jax.config.update("jax_enable_x64", True)
+        args.func(args)
+    except UsageError as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as e:
+        print(f"jaxquad: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("jaxquad: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

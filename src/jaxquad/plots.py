@@ -1,0 +1,101 @@
+"""Figures (matplotlib, the optional ``plot`` extra). Every figure is titled, with units."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _plt():
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as e:  # pragma: no cover - exercised only without the extra
+        raise ImportError("plotting needs matplotlib: pip install 'jaxquad[plot]'") from e
+    return plt
+
+
+def save(fig, path):
+    """Write atomically (temporary file, then rename) and close."""
+    import os
+
+    tmp = f"{path}.tmp.png"
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    os.replace(tmp, path)
+    _plt().close(fig)
+
+
+def paths_3d(ax, flights, show_reference=True):
+    """Draw (label, Trajectory) pairs on a 3-D axis; the reference of the first once."""
+    if show_reference and flights:
+        ref = np.asarray(flights[0][1].reference)
+        ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.2, label="reference")
+    for label, tr in flights:
+        p = np.asarray(tr.position)
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], lw=1.2, label=label)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8)
+
+
+def errors(axes, flights):
+    """Tracking errors x, y, z [m] and heading [rad] vs time on four axes."""
+    names = ["x error [m]", "y error [m]", "z error [m]", "heading error [rad]"]
+    for label, tr in flights:
+        t = np.asarray(tr.t)
+        e = np.asarray(tr.error)
+        series = [e[:, 0], e[:, 1], e[:, 2], np.asarray(tr.heading_error)]
+        for ax, s in zip(axes, series, strict=True):
+            ax.plot(t, s, lw=1.0, label=label)
+    for ax, n in zip(axes, names, strict=True):
+        ax.set_ylabel(n)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(fontsize=8)
+
+
+def flight_figure(flights, title, path):
+    """One figure: 3-D reference and flown paths, and tracking errors over time."""
+    plt = _plt()
+    fig = plt.figure(figsize=(12, 6))
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    paths_3d(ax3, flights)
+    axes = [fig.add_subplot(4, 2, 2 * i + 2) for i in range(4)]
+    errors(axes, flights)
+    fig.suptitle(title)
+    save(fig, path)
+
+
+def errors_figure(flights, title, path):
+    plt = _plt()
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    errors(list(axes), flights)
+    fig.suptitle(title)
+    save(fig, path)
+
+
+def paths_figure(flights, title, path):
+    plt = _plt()
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    paths_3d(ax, flights)
+    ax.set_title(title)
+    save(fig, path)
+
+
+def line_figure(series, xlabel, ylabel, title, path, logy=False):
+    """series: list of (label, x, y, style)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, x, y, style in series:
+        ax.plot(x, y, style, label=label)
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save(fig, path)

@@ -1,0 +1,44 @@
+"""Sharding the batch across two (forced) CPU devices gives the single-device results."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+SCRIPT = r"""
+import json, jax
+jax.config.update("jax_enable_x64", True)
+import jaxquad as jq
+from jaxquad._rollout import batch_sharding
+cfg = jq.Config(duration=1.0, dt=0.01)
+winds = jq.wind_batch([1.0, 5.0], [0, 1, 2], turbulence=0.2)   # 6 flights
+odd = jq.wind_batch([5.0], [0, 1, 2])                            # 3 flights: padded
+gains = jq.Gains.paper()
+c = jq.evaluate(gains, cfg, winds)
+shards = [s.data.shape for s in jq._rollout._evaluate_jit(
+    gains, cfg, jq._rollout._pad_to_devices(winds), cfg.physical()).ise.addressable_shards]
+print(json.dumps({"devices": jax.device_count(), "sharded": batch_sharding() is not None,
+                  "ise": c.ise.tolist(), "odd": jq.evaluate(gains, cfg, odd).ise.tolist(),
+                  "shards": [list(s) for s in shards]}))
+"""
+
+
+def _run(n_devices):
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}")
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_two_devices_match_one():
+    one, two = _run(1), _run(2)
+    assert one["devices"] == 1 and not one["sharded"]
+    assert two["devices"] == 2 and two["sharded"]
+    assert two["shards"] == [[3], [3]]  # the 6-flight batch really is split 3 + 3
+    assert two["ise"] == pytest.approx(one["ise"], rel=1e-6)
+    assert two["odd"] == pytest.approx(one["odd"], rel=1e-6)
+    assert one["odd"] == pytest.approx(one["ise"][3:], rel=1e-12)  # same winds, same costs
