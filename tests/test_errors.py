@@ -16,16 +16,25 @@ WINDS = jq.wind_batch([1.0], [0, 1])
     [
         ({"dt": 0.0}, r"config\.dt: .*\(0, inf\)"),
         ({"dt": -0.01}, r"config\.dt"),
-        ({"duration": 1.0, "dt": 0.3}, r"config\.duration: duration / dt must be a positive integer"),
+        (
+            {"duration": 1.0, "dt": 0.3},
+            r"config\.duration: duration / dt must be a positive integer",
+        ),
         ({"duration": float("nan")}, r"config\.duration"),
-        ({"plant": "quad"}, r"config\.plant: unknown value 'quad'; accepted: 'nonholonomic', 'rigid-body'"),
+        (
+            {"plant": "quad"},
+            r"config\.plant: unknown value 'quad'; accepted: 'nonholonomic', 'rigid-body'",
+        ),
         ({"law": 3}, r"config\.law: unknown value 3; accepted: 1, 2"),
         ({"path": "circle"}, r"config\.path: unknown value 'circle'"),
         ({"ii_form": "printed"}, r"config\.ii_form: .*'derived', 'paper'"),
         ({"law2_start": "zero"}, r"config\.law2_start: .*'reference', 'bumpless'"),
         ({"wind_coupling": "both"}, r"config\.wind_coupling"),
         ({"plant": "rigid-body", "wind_coupling": "air-relative"}, r"config\.wind_coupling"),
-        ({"path_params": {"radius": 2.0, "pitch": 1.0}}, r"config\.path_params: unknown parameter 'pitch'"),
+        (
+            {"path_params": {"radius": 2.0, "pitch": 1.0}},
+            r"config\.path_params: unknown parameter 'pitch'",
+        ),
         ({"drag_x": -0.1}, r"config\.drag_x: .*\[0, inf\)"),
         ({"filter_bandwidth": 0}, r"config\.filter_bandwidth"),
         ({"max_tilt": float("inf")}, r"config\.max_tilt"),

@@ -70,7 +70,9 @@ def field(x, ref, w, gains, phys, delta0, config):
     z_dot = kin.vel[2]
     u1 = altitude_thrust(kin.p[2], z_dot, ref, kin.att, phys, config)
     u2 = roll_torque(kin.att, kin.rates, phys, config) if config.plant == "rigid-body" else 0 * u1
-    u3 = ii_pitch_torque(kin.speed, kin.att, kin.rates, u1, b.speed, jerk, gains, phys, config.ii_form)
+    u3 = ii_pitch_torque(
+        kin.speed, kin.att, kin.rates, u1, b.speed, jerk, gains, phys, config.ii_form
+    )
     u4 = yaw_torque(kin.att, kin.rates, b.heading, phys, config)
     u = jnp.stack([u1, u2, u3, u4])
 
@@ -96,7 +98,9 @@ def initial_state(ref0, w0, gains, config, dtype):
     eps0 = kin.p[:2] - ref0.p[:2]
     zeros2 = jnp.zeros(2, dtype)
     delta0 = (
-        law2_delta0(eps0, kin.vel[:2], ref0, gains, config.law2_start) if config.law == 2 else zeros2
+        law2_delta0(eps0, kin.vel[:2], ref0, gains, config.law2_start)
+        if config.law == 2
+        else zeros2
     )
     v_c0 = commanded_velocity(eps0, zeros2, ref0, gains, delta0, config.law)
     speed0, _ = speed_and_heading_input(v_c0, psi0, config.v_min)

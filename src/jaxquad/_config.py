@@ -47,14 +47,18 @@ def _positive(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"config.{name}: must be a number > 0, got {value!r}")
     if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"config.{name}: must be finite and > 0 (accepted range (0, inf)), got {value!r}")
+        raise ValueError(
+            f"config.{name}: must be finite and > 0 (accepted range (0, inf)), got {value!r}"
+        )
 
 
 def _nonnegative(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError(f"config.{name}: must be a number >= 0, got {value!r}")
     if not math.isfinite(value) or value < 0:
-        raise ValueError(f"config.{name}: must be finite and >= 0 (accepted range [0, inf)), got {value!r}")
+        raise ValueError(
+            f"config.{name}: must be finite and >= 0 (accepted range [0, inf)), got {value!r}"
+        )
 
 
 def _choice(name: str, value, accepted) -> None:

@@ -66,7 +66,14 @@ def initial_vehicle(p0, psi0, config):
 def rotation(att):
     """Body-to-inertial rotation R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler), (3, 3)."""
     phi, th, psi = att
-    cf, sf, ct, st, cp, sp = jnp.cos(phi), jnp.sin(phi), jnp.cos(th), jnp.sin(th), jnp.cos(psi), jnp.sin(psi)
+    cf, sf, ct, st, cp, sp = (
+        jnp.cos(phi),
+        jnp.sin(phi),
+        jnp.cos(th),
+        jnp.sin(th),
+        jnp.cos(psi),
+        jnp.sin(psi),
+    )
     return jnp.array(
         [
             [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
@@ -97,7 +104,9 @@ def vehicle_derivative(v, u, w, phys, config):
     r = rotation(att)
     drag = jnp.stack([phys.drag_x, phys.drag_y, phys.drag_z])
     a_aero = -r @ (drag * (r.T @ (vel - w)))
-    acc = u1 * r[:, 2] / m + a_aero + jnp.stack([0.0, 0.0, -phys.gravity]).astype(vel.dtype)  # eq. 20
+    acc = (
+        u1 * r[:, 2] / m + a_aero + jnp.stack([0.0, 0.0, -phys.gravity]).astype(vel.dtype)
+    )  # eq. 20
     phi_d, th_d, psi_d = rates
     ix, iy, iz = phys.ix, phys.iy, phys.iz
     ang = jnp.stack(

@@ -51,7 +51,9 @@ class Gains(NamedTuple):
         base = cls.paper(dtype) if base is None else base
         unknown = sorted(set(mapping) - set(cls._fields))
         if unknown:
-            raise ValueError(f"gains: unknown field {unknown[0]!r}; accepted: {', '.join(cls._fields)}")
+            raise ValueError(
+                f"gains: unknown field {unknown[0]!r}; accepted: {', '.join(cls._fields)}"
+            )
         vals = base._asdict()
         vals.update({k: jnp.asarray(float(v), dtype=dtype) for k, v in mapping.items()})
         return cls(**vals)
@@ -75,4 +77,6 @@ def check_gains(gains: Gains) -> None:
         arr = jnp.asarray(value)
         if not bool(jnp.all(jnp.isfinite(arr))) or not bool(jnp.all(arr > 0)):
             bad = float(jnp.ravel(arr)[0]) if arr.size == 1 else "array"
-            raise ValueError(f"gains.{name}: must be finite and > 0 (accepted range (0, inf)), got {bad}")
+            raise ValueError(
+                f"gains.{name}: must be finite and > 0 (accepted range (0, inf)), got {bad}"
+            )

@@ -58,7 +58,11 @@ def check_path_params(path, params: dict) -> None:
                 f"config.path_params: unknown parameter {key!r} for path {path!r}; "
                 f"accepted: {', '.join(accepted)}"
             )
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
             raise ValueError(f"config.path_params.{key}: must be a finite number, got {value!r}")
 
 
@@ -128,7 +132,9 @@ class WaypointPath:
         mat[0, 0] = mat[-1, -1] = 1.0
         for i in range(1, k - 1):
             mat[i, i - 1 : i + 2] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
-            rhs[i] = 6 * ((points[i + 1] - points[i]) / h[i] - (points[i] - points[i - 1]) / h[i - 1])
+            rhs[i] = 6 * (
+                (points[i + 1] - points[i]) / h[i] - (points[i] - points[i - 1]) / h[i - 1]
+            )
         m = np.linalg.solve(mat, rhs)
         # per-piece cubic coefficients in s = t - t_i
         self._t = times

@@ -43,7 +43,9 @@ def evaluate_table(gains, config, laws, speeds, seeds, turbulence, direction=mat
 
 def format_rows(rows) -> str:
     """A small fixed-width table of summary rows."""
-    lines = [f"{'law':>4} {'W [m/s]':>8} {'ISE mean':>12} {'ISE std':>11} {'seeds':>6} {'diverged':>9}"]
+    lines = [
+        f"{'law':>4} {'W [m/s]':>8} {'ISE mean':>12} {'ISE std':>11} {'seeds':>6} {'diverged':>9}"
+    ]
     for r in rows:
         mean = "diverged" if r["ise_mean"] is None else f"{r['ise_mean']:.5g}"
         std = "-" if r["ise_std"] is None else f"{r['ise_std']:.3g}"

@@ -102,7 +102,9 @@ def check_wind(wind: Wind) -> tuple[int, ...]:
             )
     key_shape = jnp.shape(wind.key)
     if key_shape != (*shape, 2):
-        raise ValueError(f"wind.key: expected shape {(*shape, 2)} (uint32 PRNG keys), got {key_shape}")
+        raise ValueError(
+            f"wind.key: expected shape {(*shape, 2)} (uint32 PRNG keys), got {key_shape}"
+        )
     for name, lo in (("speed", 0), ("intensity_h", 0), ("intensity_v", 0), ("direction", None)):
         value = getattr(wind, name)
         if isinstance(value, jax.core.Tracer):
@@ -111,7 +113,9 @@ def check_wind(wind: Wind) -> tuple[int, ...]:
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"wind.{name}: must be finite")
         if lo is not None and np.any(arr < lo):
-            raise ValueError(f"wind.{name}: must be >= 0 (accepted range [0, inf)), got {arr.min()}")
+            raise ValueError(
+                f"wind.{name}: must be >= 0 (accepted range [0, inf)), got {arr.min()}"
+            )
     return shape
 
 

@@ -97,7 +97,19 @@ class JobError(ValueError):
 
 
 _SECTIONS = {
-    "": {"name", "laws", "tune", "seed", "x64", "config", "wind", "bounds", "ga", "refine", "gains"},
+    "": {
+        "name",
+        "laws",
+        "tune",
+        "seed",
+        "x64",
+        "config",
+        "wind",
+        "bounds",
+        "ga",
+        "refine",
+        "gains",
+    },
     "wind": {"mean_speeds", "train_seeds", "heldout_seeds", "turbulence", "direction"},
     "ga": {"population", "generations", "checkpoint_every", *GAParams._fields} - {"pop_size"},
     "refine": {"steps", "learning_rate", "clip_norm"},
@@ -107,7 +119,9 @@ _SECTIONS = {
 def _num(key, v, lo=None, hi=None, integer=False, open_lo=False):
     ok_type = isinstance(v, int) if integer else isinstance(v, int | float)
     if isinstance(v, bool) or not ok_type or (not integer and not math.isfinite(v)):
-        raise JobError(f"{key}: expected {'an integer' if integer else 'a finite number'}, got {v!r}")
+        raise JobError(
+            f"{key}: expected {'an integer' if integer else 'a finite number'}, got {v!r}"
+        )
     if lo is not None and (v <= lo if open_lo else v < lo):
         raise JobError(f"{key}: must be {'>' if open_lo else '>='} {lo}, got {v!r}")
     if hi is not None and v > hi:
@@ -161,7 +175,7 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
         raise JobError(f"name: expected a non-empty string without '/', got {name!r}")
     laws_raw = raw.get("laws", "both")
     if laws_raw not in (1, 2, "both") or isinstance(laws_raw, bool):
-        raise JobError(f"laws: accepted 1, 2 or \"both\", got {laws_raw!r}")
+        raise JobError(f'laws: accepted 1, 2 or "both", got {laws_raw!r}')
     laws = (1, 2) if laws_raw == "both" else (laws_raw,)
     tune = raw.get("tune", list(LAW_GAINS[laws_raw]))
     if not isinstance(tune, list) or not tune or any(t not in jq.Gains._fields for t in tune):
@@ -240,7 +254,9 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
     if not 0 <= ga.n_elite < pop:
         raise JobError(f"ga.n_elite: accepted range [0, population), got {ga.n_elite}")
     if not 1 <= ga.tournament_size <= pop:
-        raise JobError(f"ga.tournament_size: accepted range [1, population], got {ga.tournament_size}")
+        raise JobError(
+            f"ga.tournament_size: accepted range [1, population], got {ga.tournament_size}"
+        )
 
     ref = raw.get("refine", {})
     steps = _num("refine.steps", ref.get("steps", 40), lo=0, integer=True)
@@ -296,11 +312,21 @@ def atomic_write(path: str, data: str | bytes) -> None:
 def _csv(rows, columns) -> str:
     lines = [",".join(columns)]
     for r in rows:
-        lines.append(",".join(repr(r[c]) if isinstance(r[c], float) else str(r[c]) for c in columns))
+        lines.append(
+            ",".join(repr(r[c]) if isinstance(r[c], float) else str(r[c]) for c in columns)
+        )
     return "\n".join(lines) + "\n"
 
 
-HISTORY_COLUMNS = ("generation", "best", "median", "worst_finite", "frac_diverged", "best_so_far", "seconds")
+HISTORY_COLUMNS = (
+    "generation",
+    "best",
+    "median",
+    "worst_finite",
+    "frac_diverged",
+    "best_so_far",
+    "seconds",
+)
 REFINE_COLUMNS = ("step", "objective", "grad_norm", "seconds")
 
 
@@ -400,7 +426,9 @@ def run_job(job: Job, out: str, resume: bool = False, log=sys.stderr) -> dict:
                 }
             )
             h = meta["history"][-1]
-            bar.update(len(meta["history"]), f"best J {h['best_so_far']:.5g} ({h['seconds']:.2f} s/gen)")
+            bar.update(
+                len(meta["history"]), f"best J {h['best_so_far']:.5g} ({h['seconds']:.2f} s/gen)"
+            )
             g = len(meta["history"])
             if g % job.checkpoint_every == 0 or g == job.generations:
                 if g == job.generations:
@@ -450,7 +478,9 @@ def run_job(job: Job, out: str, resume: bool = False, log=sys.stderr) -> dict:
                 _checkpoint_refine(meta, carry, checkpoint)
         # the last iterate is evaluated too
         j_last = float(single(carry[0]))
-        x_best, j_best = (carry[2], float(carry[3])) if float(carry[3]) < j_last else (carry[0], j_last)
+        x_best, j_best = (
+            (carry[2], float(carry[3])) if float(carry[3]) < j_last else (carry[0], j_last)
+        )
         meta["refine_best"] = {"objective": j_best, "genome": np.asarray(x_best).tolist()}
         meta["phase"] = "heldout"
         _checkpoint_refine(meta, carry, checkpoint)
@@ -519,7 +549,10 @@ def _convergence_plot(meta, out, job, log):
 
         plots._plt()
     except ImportError:
-        print("convergence.png skipped: matplotlib not installed (pip install 'jaxquad[plot]')", file=log)
+        print(
+            "convergence.png skipped: matplotlib not installed (pip install 'jaxquad[plot]')",
+            file=log,
+        )
         return
     h = meta["history"]
     gens = [r["generation"] for r in h]
@@ -555,6 +588,6 @@ def _cmd_tune(args):
     t0 = time.perf_counter()
     summary = run_job(job, out, resume=args.resume)
     print(
-        f"{job.name}: J ga {summary['objective_ga']:.6g}, refined {summary['objective_refined']:.6g}, "
-        f"kept {summary['kept']}; {time.perf_counter() - t0:.1f} s; outputs in {out}"
+        f"{job.name}: J ga {summary['objective_ga']:.6g}, "
+        f"refined {summary['objective_refined']:.6g}, kept {summary['kept']}; {time.perf_counter() - t0:.1f} s; outputs in {out}"
     )
