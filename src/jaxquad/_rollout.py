@@ -29,7 +29,15 @@ from jaxquad._dynamics import kinematics
 from jaxquad._gains import Gains, check_gains
 from jaxquad._guidance import wrap
 from jaxquad._paths import path_function, reference
-from jaxquad._wind import Wind, check_wind, gust_initial, gust_next, gust_params
+from jaxquad._wind import (
+    NOISE_BLOCK,
+    Wind,
+    check_wind,
+    gust_initial,
+    gust_next,
+    gust_noise_block,
+    gust_params,
+)
 
 
 class Trajectory(NamedTuple):
@@ -94,8 +102,9 @@ def _simulate(gains, config: Config, wind: Wind, phys: Physical, record: bool):
     @jax.checkpoint
     def step(carry, inp):
         x, g, dead, dead_at = carry
-        k, r0, rh, r1 = inp
-        g1 = gust_next(g, k, gp)
+        (k, r0, rh, r1), n_k = inp
+        valid = k < n  # the last noise block may run past the grid
+        g1 = jnp.where(valid, gust_next(g, n_k, gp), g)
         w0, w1 = gp.mean + g, gp.mean + g1
         wh = 0.5 * (w0 + w1)
         k1, sig = f(x, r0, w0)
@@ -104,15 +113,31 @@ def _simulate(gains, config: Config, wind: Wind, phys: Physical, record: bool):
         k4, _ = f(x + dt * k3, r1, w1)
         x1 = x + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
         kin = kinematics(split(x1, config).vehicle, w1, config)
-        dead1 = dead | ~is_healthy(x1, kin.p, kin.att, r1.p, config)
+        dead1 = dead | (valid & ~is_healthy(x1, kin.p, kin.att, r1.p, config))
         dead_at = jnp.where(dead1 & ~dead, k + 1, dead_at)
-        x1 = jnp.where(dead1, x, x1)
+        x1 = jnp.where(dead1 | ~valid, x, x1)
         out = (x, w0, sig) if record else None
         return (x1, g1, dead1, dead_at), out
 
+    def block(carry, inp):
+        c, xs_block = inp
+        return jax.lax.scan(step, carry, (xs_block, gust_noise_block(gp, c)))
+
+    # per-step inputs, padded to whole noise blocks and shaped (blocks, NOISE_BLOCK, ...)
+    n_blocks = -(-n // NOISE_BLOCK)
+    pad = n_blocks * NOISE_BLOCK - n
     xs = (jnp.arange(n), at(slice(0, -1, 2)), ref_half, at(slice(2, None, 2)))
+    xs = jax.tree.map(
+        lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]).reshape(
+            n_blocks, NOISE_BLOCK, *a.shape[1:]
+        ),
+        xs,
+    )
+    xs = (xs[0].at[-1, NOISE_BLOCK - pad :].set(n) if pad else xs[0], *xs[1:])
     carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1))
-    (xn, gn, dead, dead_at), outs = jax.lax.scan(step, carry0, xs)
+    (xn, gn, dead, dead_at), outs = jax.lax.scan(block, carry0, (jnp.arange(n_blocks), xs))
+    if record:
+        outs = jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:])[:n], outs)
     costs = final_costs(split(xn, config).cost, dead, config)
     if not record:
         return costs, dead_at, None

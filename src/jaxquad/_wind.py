@@ -6,9 +6,10 @@ g(t) is three independent first-order Gauss-Markov processes (the first-order fo
 the Dryden model near the ground), sigma = (I_h W, I_h W, I_v W), correlation times
 tau = (L_h, L_h, L_v) / max(W, 1 m/s), sampled on the rollout's time grid with the exact
 discretisation g_{k+1} = a g_k + sigma sqrt(1 - a^2) n_k, a = exp(-dt / tau),
-g_0 ~ N(0, sigma^2). n_k is drawn from ``fold_in(split(key)[1], k)``, so the gusts of a
-realisation depend only on its key and grid (common random numbers), and the rollout
-can draw them step by step without storing a (N+1, 3) grid per flight. The normals are
+g_0 ~ N(0, sigma^2). The n_k are drawn in blocks of ``NOISE_BLOCK`` steps from
+``fold_in(split(key)[1], block index)``, so the gusts of a realisation depend only on its
+key and grid (common random numbers), and the rollout draws them block by block inside
+its scan without storing a (N+1, 3) grid per flight. The normals are
 drawn in float32 whatever the rollout's dtype, so float32 and float64 rollouts fly the
 same gusts. Between grid
 points the wind is linear in time.
@@ -151,10 +152,18 @@ def gust_initial(gp: GustParams):
     return gp.sigma * jax.random.normal(gp.init_key, (3,), jnp.float32).astype(gp.sigma.dtype)
 
 
-def gust_next(g, k, gp: GustParams):
-    """g_{k+1} = a g_k + sigma sqrt(1 - a^2) n_k, n_k ~ N(0, I) from fold_in(step_key, k)."""
-    n_k = jax.random.normal(jax.random.fold_in(gp.step_key, k), (3,), jnp.float32)
-    n_k = n_k.astype(gp.sigma.dtype)
+NOISE_BLOCK = 64  # grid steps whose normals are drawn together
+
+
+def gust_noise_block(gp: GustParams, c):
+    """n_k for the grid steps k = c B .. c B + B - 1 (B = NOISE_BLOCK): (B, 3) standard
+    normals drawn in float32 from fold_in(step_key, c), cast to the rollout's dtype."""
+    n = jax.random.normal(jax.random.fold_in(gp.step_key, c), (NOISE_BLOCK, 3), jnp.float32)
+    return n.astype(gp.sigma.dtype)
+
+
+def gust_next(g, n_k, gp: GustParams):
+    """g_{k+1} = a g_k + sigma sqrt(1 - a^2) n_k."""
     return gp.a * g + gp.b * n_k
 
 
@@ -162,13 +171,16 @@ def wind_grid(wind: Wind, config, dtype=None) -> jax.Array:
     """The wind w(t_k) on the rollout's grid, k = 0..N: (N+1, 3) [m/s]. Unbatched."""
     dtype = jnp.result_type(float) if dtype is None else dtype
     gp = gust_params(wind, config.dt, dtype)
+    n_blocks = -(-config.n_steps // NOISE_BLOCK)
+    noise = jax.vmap(lambda c: gust_noise_block(gp, c))(jnp.arange(n_blocks))
+    noise = noise.reshape(-1, 3)[: config.n_steps]
 
-    def step(g, k):
-        g_next = gust_next(g, k, gp)
+    def step(g, n_k):
+        g_next = gust_next(g, n_k, gp)
         return g_next, g_next
 
     g0 = gust_initial(gp)
-    _, gs = jax.lax.scan(step, g0, jnp.arange(config.n_steps))
+    _, gs = jax.lax.scan(step, g0, noise)
     return gp.mean + jnp.concatenate([g0[None], gs])
 
 

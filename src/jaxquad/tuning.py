@@ -371,9 +371,9 @@ class _Progress:
 def run_job(job: Job, out: str, resume: bool = False, log=sys.stderr) -> dict:
     """Run (or resume) a job into folder ``out``; returns its summary dict."""
     os.makedirs(out, exist_ok=True)
-    if job.x64:
-        jax.config.update("jax_enable_x64", True)
     dtype = jnp.result_type(float)
+    if job.x64 and dtype != jnp.float64:
+        raise JobError("x64: the job asks for float64; enable jax_enable_x64 before running it")
     lower = jnp.log(jnp.asarray(job.lower, dtype))
     upper = jnp.log(jnp.asarray(job.upper, dtype))
     single, population = make_objective(job)
@@ -584,6 +584,8 @@ def add_cli(sub):
 
 def _cmd_tune(args):
     job = load_job(args.job)
+    if job.x64:  # the application, not the library, switches x64 on
+        jax.config.update("jax_enable_x64", True)
     out = args.out or os.path.join("results", "tuning", job.name)
     t0 = time.perf_counter()
     summary = run_job(job, out, resume=args.resume)
