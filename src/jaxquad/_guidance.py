@@ -55,8 +55,9 @@ def commanded_velocity(eps, q, ref, gains, delta0, law: int):
 
 
 def wrap(a):
-    """Angle to (-pi, pi]: atan2(sin a, cos a)."""
-    return jnp.arctan2(jnp.sin(a), jnp.cos(a))
+    """Angle to [-pi, pi]: the spec's atan2(sin a, cos a), computed as a - 2 pi round(a / 2 pi)
+    (the same function, without three transcendentals; its derivative is 1)."""
+    return a - (2 * jnp.pi) * jnp.round(a / (2 * jnp.pi))
 
 
 def speed_and_heading_input(v_c, h, v_min):
