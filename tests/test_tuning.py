@@ -142,8 +142,14 @@ steps = 30
 
 def _tune(job, out, resume=False):
     cmd = [sys.executable, "-m", "jaxquad.cli", "tune", job, "--out", out]
-    return subprocess.Popen(cmd + (["--resume"] if resume else []), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    cache = os.path.join(os.path.dirname(out), "jax-cache")  # shared: later runs skip compiling
+    env = dict(
+        os.environ, JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0"
+    )
+    flags = ["--resume"] if resume else []
+    return subprocess.Popen(
+        cmd + flags, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
 
 
 def _kill_when(proc, ready, timeout=180):

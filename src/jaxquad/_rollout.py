@@ -227,7 +227,7 @@ def _evaluate_jit(gains, config, winds, phys):
         return _simulate(g, config, w, phys, record=False)[0]
 
     sharding = batch_sharding()
-    if sharding is not None:
+    if sharding is not None and winds.speed.shape[0] >= jax.device_count():
         winds = jax.lax.with_sharding_constraint(winds, sharding)
     over_winds = jax.vmap(one, in_axes=(None, 0))
     if jnp.ndim(gains.lambda_v) == 0:
@@ -238,9 +238,11 @@ def _evaluate_jit(gains, config, winds, phys):
 
 
 def _pad_to_devices(flat_w):
-    """Repeat the last wind so the flat batch divides evenly across devices."""
-    pad = -jnp.shape(flat_w.speed)[0] % jax.device_count()
-    if pad == 0:
+    """Repeat the last wind so the flat batch divides evenly across devices (a batch
+    smaller than the device count stays on one device)."""
+    n = jnp.shape(flat_w.speed)[0]
+    pad = -n % jax.device_count()
+    if pad == 0 or n < jax.device_count():
         return flat_w
     return jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), flat_w)
 

@@ -222,9 +222,27 @@ def build_parser():
     return p
 
 
+def use_all_cpu_cores() -> None:
+    """Expose every CPU core as a JAX CPU device, so ``evaluate`` shards batches across them
+    (XLA runs one device's kernels on one core). ``JAXQUAD_CPU_DEVICES=N`` overrides the
+    count. Must run before JAX's first computation; an application choice, not the
+    library's: importing jaxquad changes nothing."""
+    import os
+
+    import jax
+
+    n = int(os.environ.get("JAXQUAD_CPU_DEVICES", os.cpu_count() or 1))
+    if n > 1 and "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        try:
+            jax.config.update("jax_num_cpu_devices", n)
+        except RuntimeError:  # JAX already computed something in this process: keep its devices
+            pass
+
+
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
+        use_all_cpu_cores()
         if getattr(args, "x64", False):
             import jax
 

@@ -591,5 +591,6 @@ def _cmd_tune(args):
     summary = run_job(job, out, resume=args.resume)
     print(
         f"{job.name}: J ga {summary['objective_ga']:.6g}, "
-        f"refined {summary['objective_refined']:.6g}, kept {summary['kept']}; {time.perf_counter() - t0:.1f} s; outputs in {out}"
+        f"refined {summary['objective_refined']:.6g}, kept {summary['kept']}; "
+        f"{time.perf_counter() - t0:.1f} s; outputs in {out}"
     )
