@@ -124,3 +124,21 @@ def test_reference_quantities_of_helix():
     np.testing.assert_allclose(r.chi_dot, 0.5, atol=1e-12)
     np.testing.assert_allclose(r.chi_ddot, 0.0, atol=1e-12)
     np.testing.assert_allclose(np.unwrap(np.asarray(r.chi)), 0.5 * np.linspace(0, 6, 7), atol=1e-12)
+
+
+def test_law2_a_matrix_forms():
+    """A_i entries: derived [[a - c^2, mu c + c'], [-(mu c + c'), a - c^2]] and the printed
+    [[a - c^2, mu c + c'], [-mu c, a - c^2 - c']], read off as Jacobians in q."""
+    from jaxquad._guidance import law2_matrices_apply
+
+    c, cdd, a, mu = 0.4, 0.3, 5.0, 2.0
+    ref = jq.RefSample(jnp.zeros(3), jnp.zeros(3), jnp.zeros(3), 0.0, c, cdd)
+    g = GAINS._replace(alpha_v=a, mu_v=mu)
+    for form, expected in (
+        ("derived", [[a - c**2, mu * c + cdd], [-(mu * c + cdd), a - c**2]]),
+        ("paper", [[a - c**2, mu * c + cdd], [-mu * c, a - c**2 - cdd]]),
+    ):
+        jac = jax.jacfwd(lambda q, form=form: law2_matrices_apply(jnp.zeros(2), q, ref, g, form))
+        np.testing.assert_allclose(jac(jnp.zeros(2)), expected, atol=1e-14)
+    with pytest.raises(ValueError, match=r"config\.law2_a_form"):
+        jq.Config(law2_a_form="printed")

@@ -8,10 +8,10 @@ import sys
 import pytest
 
 SCRIPT = r"""
-import json, jax
+import json, jax, jax.numpy as jnp
 jax.config.update("jax_enable_x64", True)
 import jaxquad as jq
-from jaxquad._rollout import batch_sharding
+from jaxquad._rollout import batch_mesh
 cfg = jq.Config(duration=1.0, dt=0.01)
 winds = jq.wind_batch([1.0, 5.0], [0, 1, 2], turbulence=0.2)   # 6 flights
 odd = jq.wind_batch([5.0], [0, 1, 2])                            # 3 flights: padded
@@ -19,9 +19,13 @@ gains = jq.Gains.paper()
 c = jq.evaluate(gains, cfg, winds)
 shards = [s.data.shape for s in jq._rollout._evaluate_jit(
     gains, cfg, jq._rollout._pad_to_devices(winds), cfg.physical()).ise.addressable_shards]
-print(json.dumps({"devices": jax.device_count(), "sharded": batch_sharding() is not None,
+grad = jax.grad(lambda g: jq.evaluate(g, cfg, winds).ise.mean())(gains)
+print(json.dumps({"devices": jax.device_count(), "sharded": batch_mesh() is not None,
                   "ise": c.ise.tolist(), "odd": jq.evaluate(gains, cfg, odd).ise.tolist(),
-                  "shards": [list(s) for s in shards]}))
+                  "shards": [list(s) for s in shards],
+                  "grad": [float(v) for v in grad],
+                  "pop": jq.evaluate(jax.tree.map(lambda a: jnp.stack([a, 1.2 * a]), gains),
+                                     cfg, winds).ise.tolist()}))
 """
 
 
@@ -42,3 +46,5 @@ def test_two_devices_match_one():
     assert two["ise"] == pytest.approx(one["ise"], rel=1e-6)
     assert two["odd"] == pytest.approx(one["odd"], rel=1e-6)
     assert one["odd"] == pytest.approx(one["ise"][3:], rel=1e-12)  # same winds, same costs
+    assert two["grad"] == pytest.approx(one["grad"], rel=1e-6)  # gradients through shard_map
+    assert two["pop"][1] == pytest.approx(one["pop"][1], rel=1e-6)  # a batch of gain sets

@@ -62,7 +62,7 @@ def field(x, ref, w, gains, phys, delta0, config):
     b = split(x, config)
     kin = kinematics(b.vehicle, w, config)
     eps = kin.p[:2] - ref.p[:2]
-    v_c = commanded_velocity(eps, b.q, ref, gains, delta0, config.law)
+    v_c = commanded_velocity(eps, b.q, ref, gains, delta0, config.law, config.law2_a_form)
     speed_in, heading_in = speed_and_heading_input(v_c, b.heading[0], config.v_min)
     speed_dot, jerk = filter3(b.speed, speed_in, config.filter_bandwidth)
     heading_dot, _ = filter3(b.heading, heading_in, config.filter_bandwidth)

@@ -23,6 +23,7 @@ WIND_COUPLINGS = ("along-heading", "air-relative")
 LAWS = (1, 2)
 II_FORMS = ("derived", "paper")
 LAW2_STARTS = ("reference", "bumpless")
+LAW2_A_FORMS = ("derived", "paper")
 BUILTIN_PATHS = ("helix", "figure8", "line")
 
 
@@ -74,7 +75,8 @@ class Config:
     Model options (spec section 1-7): ``plant`` ("nonholonomic" default, "rigid-body"),
     ``wind_coupling`` ("along-heading" default, "air-relative"; nonholonomic plant only),
     ``law`` (1: eq. 8, 2: eqs. 15-19), ``ii_form`` ("derived" default, "paper": the
-    printed eq. 40), ``law2_start`` ("reference" default, "bumpless": Delta(t0)).
+    printed eq. 40), ``law2_start`` ("reference" default, "bumpless": Delta(t0)),
+    ``law2_a_form`` ("derived" default, "paper": law 2's A_i as printed).
 
     Scenario: ``path`` ("helix" default, "figure8", "line", or any callable
     ``t -> (3,)`` position such as :func:`jaxquad.waypoint_path`), ``path_params``
@@ -93,6 +95,7 @@ class Config:
     law: int = 1
     ii_form: str = "derived"
     law2_start: str = "reference"
+    law2_a_form: str = "derived"
     path: str | Callable = "helix"
     path_params: Any = ()
     initial_offset: tuple = (0.0, 0.0, 0.0)
@@ -130,6 +133,7 @@ class Config:
         _choice("law", self.law, LAWS)
         _choice("ii_form", self.ii_form, II_FORMS)
         _choice("law2_start", self.law2_start, LAW2_STARTS)
+        _choice("law2_a_form", self.law2_a_form, LAW2_A_FORMS)
         if self.plant == "rigid-body" and self.wind_coupling != "along-heading":
             raise ValueError(
                 "config.wind_coupling: 'air-relative' applies to plant='nonholonomic' only "

@@ -27,17 +27,25 @@ def law1_velocity(eps, ref, gains):
     return ref.v[:2] - gains.lambda_v * eps - _skew_apply(ref.chi_dot, eps)
 
 
-def law2_matrices_apply(eps, q, ref, gains):
-    """M_i eps + A_i q, with M_i and A_i of eqs. 16-17 (corrected A_i)."""
+def law2_matrices_apply(eps, q, ref, gains, a_form="derived"):
+    """M_i eps + A_i q, with M_i and A_i of eqs. 16-17.
+
+    ``a_form="derived"`` (default): A_i = alpha_v I + mu_v S + S^2 + S_dot, i.e.
+    [[a - c^2, mu c + c'], [-(mu c + c'), a - c^2]] with c = chi_ref_dot.
+    ``a_form="paper"``: the matrix as printed, [[a - c^2, mu c + c'], [-mu c, a - c^2 - c']]
+    (identical whenever chi_ref_ddot = 0, e.g. on the helix and the line).
+    """
     cd, cdd = ref.chi_dot, ref.chi_ddot
     m_eps = gains.mu_v * eps + 2 * _skew_apply(cd, eps)
     a_q = (gains.alpha_v - cd**2) * q + _skew_apply(gains.mu_v * cd + cdd, q)
+    if a_form == "paper":
+        a_q = a_q + jnp.stack([jnp.zeros_like(cdd), cdd * q[0] - cdd * q[1]])
     return m_eps + a_q
 
 
-def law2_velocity(eps, q, ref, gains, delta0):
+def law2_velocity(eps, q, ref, gains, delta0, a_form="derived"):
     """Eq. 19: V_c = V_ref - M_i eps - A_i integral(eps) + Delta0."""
-    return ref.v[:2] - law2_matrices_apply(eps, q, ref, gains) + delta0
+    return ref.v[:2] - law2_matrices_apply(eps, q, ref, gains, a_form) + delta0
 
 
 def law2_delta0(eps0, v_xy0, ref0, gains, start: str):
@@ -47,11 +55,11 @@ def law2_delta0(eps0, v_xy0, ref0, gains, start: str):
     return v_xy0 - ref0.v[:2] + law2_matrices_apply(eps0, jnp.zeros_like(eps0), ref0, gains)
 
 
-def commanded_velocity(eps, q, ref, gains, delta0, law: int):
+def commanded_velocity(eps, q, ref, gains, delta0, law: int, a_form="derived"):
     """The law's planar velocity command V_c (2,) [m/s]."""
     if law == 1:
         return law1_velocity(eps, ref, gains)
-    return law2_velocity(eps, q, ref, gains, delta0)
+    return law2_velocity(eps, q, ref, gains, delta0, a_form)
 
 
 def wrap(a):

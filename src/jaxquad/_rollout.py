@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax.sharding import AxisType, NamedSharding, PartitionSpec
+from jax.sharding import AxisType, PartitionSpec
 
 from jaxquad._closed_loop import field, initial_state, split
 from jaxquad._config import Config, Physical
@@ -213,12 +213,11 @@ def rollout(gains: Gains, config: Config, wind: Wind | None = None, phys: Physic
 
 
 @functools.cache
-def batch_sharding() -> NamedSharding | None:
-    """Sharding of the flat wind-batch axis over all devices (None on one device)."""
+def batch_mesh():
+    """A one-axis mesh ("batch") over all devices (None on one device)."""
     if jax.device_count() == 1:
         return None
-    mesh = jax.make_mesh((jax.device_count(),), ("batch",), axis_types=(AxisType.Auto,))
-    return NamedSharding(mesh, PartitionSpec("batch"))
+    return jax.make_mesh((jax.device_count(),), ("batch",), axis_types=(AxisType.Auto,))
 
 
 @jax.jit
@@ -226,15 +225,24 @@ def _evaluate_jit(gains, config, winds, phys):
     def one(g, w):
         return _simulate(g, config, w, phys, record=False)[0]
 
-    sharding = batch_sharding()
-    if sharding is not None and winds.speed.shape[0] >= jax.device_count():
-        winds = jax.lax.with_sharding_constraint(winds, sharding)
-    over_winds = jax.vmap(one, in_axes=(None, 0))
-    if jnp.ndim(gains.lambda_v) == 0:
-        costs = over_winds(gains, winds)
-    else:
-        costs = jax.vmap(over_winds, in_axes=(0, None))(gains, winds)
-    return costs
+    def local(gains, winds):
+        over_winds = jax.vmap(one, in_axes=(None, 0))
+        if jnp.ndim(gains.lambda_v) == 0:
+            return over_winds(gains, winds)
+        return jax.vmap(over_winds, in_axes=(0, None))(gains, winds)
+
+    mesh = batch_mesh()
+    if mesh is None or winds.speed.shape[0] < jax.device_count():
+        return local(gains, winds)
+    # each device flies its slice of the winds; gains and constants are replicated
+    w_axis = PartitionSpec("batch")
+    out_axis = (
+        PartitionSpec("batch") if jnp.ndim(gains.lambda_v) == 0 else PartitionSpec(None, "batch")
+    )
+    sharded = jax.shard_map(
+        local, mesh=mesh, in_specs=(PartitionSpec(), w_axis), out_specs=out_axis, check_vma=False
+    )
+    return sharded(gains, winds)
 
 
 def _pad_to_devices(flat_w):

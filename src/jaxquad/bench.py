@@ -1140,7 +1140,11 @@ def main(argv=None) -> int:
     p = _Parser(prog="python -m jaxquad.bench", description=__doc__.splitlines()[0])
     add_arguments(p)
     try:
-        return _cmd(p.parse_args(argv), argv)
+        args = p.parse_args(argv)
+        from jaxquad.cli import use_all_cpu_cores
+
+        use_all_cpu_cores()  # as the jaxquad command does: one JAX CPU device per core
+        return _cmd(args, argv)
     except UsageError as e:
         print(str(e), file=sys.stderr)
         return 2
