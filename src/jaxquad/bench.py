@@ -733,22 +733,28 @@ class _Bench:
                 if not self._passed(law, peer):
                     self.skip(f"{peer} law {law}", "failed its agreement check")
                     continue
-                rate = None
                 for batch in sorted(batches):
-                    est = None if rate is None else batch * self.n_steps / rate
-                    if peer == "numpy" and est is not None and est > s.numpy_max_seconds:
-                        self.skip(
-                            f"numpy law {law} B={batch}",
-                            f"estimated {est:.0f} s per run > --numpy-max-seconds "
-                            f"{s.numpy_max_seconds:g}",
-                        )
-                        continue
                     grids = wind_grids(bench_winds(batch), cfg)
                     fn = _peer_fn(peer)
+                    if peer == "numpy" and batch > 1:
+                        # estimate from a 1/20-length probe at this batch: a vectorised NumPy
+                        # loop's cost per step is far from linear in the batch
+                        n_probe = max(self.n_steps // 20, 1)
+                        t0 = time.perf_counter()
+                        probe = grids[:, : n_probe + 1]
+                        fn(g, probe, law=law, dt=cfg.dt, duration=n_probe * cfg.dt)
+                        est = (time.perf_counter() - t0) * self.n_steps / n_probe
+                        if est > s.numpy_max_seconds:
+                            self.skip(
+                                f"numpy law {law} B={batch}",
+                                f"estimated {est:.0f} s per run > --numpy-max-seconds "
+                                f"{s.numpy_max_seconds:g}",
+                            )
+                            continue
                     # numba: one untimed call (thread pool start-up); NumPy has nothing to warm
                     call = functools.partial(fn, g, grids, **kw)
                     _, times, _ = _timed(call, s.peer_repeats, warmup=peer == "numba")
-                    rate = self._row(peer, law, "float64", batch, None, times)["steps_per_s"]
+                    self._row(peer, law, "float64", batch, None, times)
                 self.save()
             if s.scipy:
                 if not self._passed(law, "scipy"):
