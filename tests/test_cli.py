@@ -77,9 +77,17 @@ def test_evaluate_json_rows():
         (["tune", "/nonexistent.toml"], "cannot read"),
     ],
 )
-def test_bad_input_one_line_exit_2(args, needle):
-    out = _cli(*args)
-    assert out.returncode == 2, out.stderr
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], out.stderr
+def test_bad_input_one_line_exit_2(args, needle, capsys):
+    """In-process (fast); the subprocess test below checks the real exit status."""
+    from jaxquad import cli
+
+    assert cli.main(args) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], lines
+
+
+def test_bad_input_exit_status_in_a_subprocess():
+    out = _cli("simulate", "--gain", "lam=-1")
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "gains.lam" in out.stderr
     assert "Traceback" not in out.stderr
