@@ -774,15 +774,18 @@ def check_claims(rows, steady) -> list[dict]:
         f"paper-damped gains: ratio "
         f"{_fmt(ratio(ise('paper-damped', 1, 0.0), ise('paper-damped', 2, 0.0)))}",
     )
-    within = [
-        v is not None and 0.5 <= v / PAPER_TABLE2[1][w] <= 2
-        for v, w in zip(p1, SPEEDS, strict=True)
-    ]
+
+    def within_factor_2(values, law):
+        return all(
+            v is not None and 0.5 <= v / PAPER_TABLE2[law][w] <= 2
+            for v, w in zip(values, SPEEDS, strict=True)
+        )
+
     add(
         "Table II's law-1 numbers",
         "Table II",
         "law-1 ISE with the paper's gains within a factor 2 of the paper at every W",
-        all(within),
+        within_factor_2(p1, 1),
         "ours / paper: "
         + ", ".join(
             f"W={w:g}: {_fmt(ratio(v, PAPER_TABLE2[1][w]))}"
@@ -790,15 +793,11 @@ def check_claims(rows, steady) -> list[dict]:
         ),
     )
     p2 = [ise("paper", 2, w) for w in SPEEDS]
-    ok = all(
-        v is not None and 0.5 <= v / PAPER_TABLE2[2][w] <= 2
-        for v, w in zip(p2, SPEEDS, strict=True)
-    )
     add(
         "Table II's law-2 numbers",
         "Table II",
         "law-2 ISE with the paper's gains within a factor 2 of the paper at every W",
-        ok,
+        within_factor_2(p2, 2),
         f"law 2, paper gains: {series('paper', 2)}; ours / paper with the paper-damped gains: "
         + ", ".join(
             f"W={w:g}: {_fmt(ratio(ise('paper-damped', 2, w), PAPER_TABLE2[2][w]))}" for w in SPEEDS

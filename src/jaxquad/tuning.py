@@ -142,6 +142,14 @@ def _seeds(key, v):
     return tuple(_num(f"{key}[]", s, lo=0, integer=True) for s in v)
 
 
+def _table(raw, key, what):
+    """raw[key] (default empty) if it is a TOML table; else a JobError naming the key."""
+    value = raw.get(key, {})
+    if not isinstance(value, dict):
+        raise JobError(f"{key}: expected {what}")
+    return value
+
+
 def _check_keys(section, table):
     if not isinstance(table, dict):
         raise JobError(f"{section}: expected a table")
@@ -187,9 +195,7 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
     if not isinstance(x64, bool):
         raise JobError(f"x64: expected true or false, got {x64!r}")
 
-    cfg_raw = raw.get("config", {})
-    if not isinstance(cfg_raw, dict):
-        raise JobError("config: expected a table")
+    cfg_raw = _table(raw, "config", "a table of Config fields")
     for k in cfg_raw:
         if k not in CONFIG_FIELDS:
             raise JobError(f"config.{k}: unknown key; accepted: {', '.join(CONFIG_FIELDS)}")
@@ -200,9 +206,7 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
     except (ValueError, TypeError) as e:
         raise JobError(str(e)) from None
 
-    gains_raw = raw.get("gains", {})
-    if not isinstance(gains_raw, dict):
-        raise JobError("gains: expected a table of fixed gain values")
+    gains_raw = _table(raw, "gains", "a table of fixed gain values")
     for k, v in gains_raw.items():
         if k not in jq.Gains._fields:
             raise JobError(f"gains.{k}: unknown gain; accepted: {', '.join(jq.Gains._fields)}")
@@ -221,9 +225,7 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
     turb = float(_num("wind.turbulence", wind.get("turbulence", 0.2), lo=0))
     direction = float(_num("wind.direction", wind.get("direction", math.pi / 2)))
 
-    bounds_raw = raw.get("bounds", {})
-    if not isinstance(bounds_raw, dict):
-        raise JobError("bounds: expected a table of [low, high] per gain")
+    bounds_raw = _table(raw, "bounds", "a table of [low, high] per gain")
     for k in bounds_raw:
         if k not in tune:
             raise JobError(f"bounds.{k}: not a tuned gain; tuned: {', '.join(tune)}")
