@@ -19,12 +19,17 @@ Where each equation lives:
     _closed_loop.py the one vector field
     _cost.py        ISE (eq. 42) and divergence
     _rollout.py     RK4 scan, rollout, evaluate
-    tuning.py       GA + optax refinement of the gains
+
+Above the core: ``_ga.py`` (the genetic algorithm, ask/tell), ``_io.py`` (files),
+``_devices.py`` (``use_cpu_cores``), ``plots.py`` (every figure), ``robustness.py``,
+and the applications ``jaxquad.tuning`` and ``jaxquad.reproduce``; ``jaxquad.cli`` is the
+command, which nothing imports. Importing jaxquad changes no JAX setting.
 """
 
 from jaxquad._closed_loop import initial_state, state_size, vector_field
 from jaxquad._config import Config, Physical, scaled_physical
 from jaxquad._cost import Costs
+from jaxquad._devices import use_cpu_cores
 from jaxquad._gains import Gains
 from jaxquad._paths import RefSample, reference, waypoint_path
 from jaxquad._rollout import Trajectory, evaluate, reference_grid, rollout
@@ -45,6 +50,7 @@ __all__ = [
     "rollout",
     "scaled_physical",
     "state_size",
+    "use_cpu_cores",
     "vector_field",
     "waypoint_path",
     "wind_batch",

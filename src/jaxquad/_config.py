@@ -110,7 +110,8 @@ class Config:
     Vehicle (Table I), drag, fixed loop gains (roll, altitude, yaw), command-filter
     bandwidth ``filter_bandwidth`` [rad/s], heading gate ``v_min`` [m/s], thrust limits
     (multiples of m g) and the cos floor of the altitude law; divergence limits
-    ``max_position_error`` [m], ``max_tilt`` [rad] and the cost ``penalty`` [m^2].
+    ``max_position_error`` [m], ``max_tilt`` [rad] and the cost ``penalty`` [m^2], which
+    must exceed ``max_position_error**2`` (docs/model.md §8).
     """
 
     plant: str = "nonholonomic"
@@ -160,7 +161,7 @@ class Config:
     # divergence, docs/model.md §8
     max_position_error: float = 50.0
     max_tilt: float = 1.4
-    penalty: float = 1e3
+    penalty: float = 1e4
 
     def __post_init__(self):
         _choice("plant", self.plant, PLANTS)
@@ -207,6 +208,12 @@ class Config:
             _nonnegative(name, getattr(self, name))
         if self.thrust_min_g >= self.thrust_max_g:
             raise ValueError("config.thrust_min_g: must be below thrust_max_g")
+        if self.penalty <= self.max_position_error**2:
+            raise ValueError(
+                f"config.penalty: must exceed max_position_error^2 = "
+                f"{self.max_position_error**2:g} m^2, the largest ISE of a flight that did not "
+                f"diverge (so a diverged flight never ranks better), got {self.penalty:g}"
+            )
         if self.cos_floor > 1:
             raise ValueError(f"config.cos_floor: accepted range (0, 1], got {self.cos_floor}")
         ratio = self.duration / self.dt

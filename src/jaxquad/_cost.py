@@ -4,7 +4,9 @@ ISE = (1/T) integral ||p - p_ref||^2 dt (3-D), plus the planar ISE and the headi
 (1/T) integral wrap(psi - chi_ref)^2 dt. The integrals are state accumulators, so RK4
 integrates them to the same order as the motion. A flight diverges when any state is
 non-finite, ||p - p_ref|| > max_position_error or |phi|, |theta| > max_tilt; from then
-on its state is frozen and its costs are the fixed ``penalty``.
+on its state is frozen; its ISE and planar ISE are the fixed ``penalty`` [m^2] (above
+max_position_error^2, the largest ISE a flight that did not diverge can have) and its
+heading ISE is pi^2 rad^2, the bound of wrap(.)^2.
 
 Besides the ISE a flight reports (docs/model.md §18) its peak pitch max |theta| [rad],
 its saturation (the fraction of steps whose demand did not fit the rotors) and its
@@ -79,7 +81,7 @@ def stats_update(stats: FlightStats, theta1, saturated, effort, live, dt) -> Fli
 def final_costs(accumulators, diverged, stats: FlightStats, config) -> Costs:
     """Accumulators / T, or the penalty where the flight diverged, and the extras."""
     ise = accumulators / config.duration
-    pen = jnp.asarray(config.penalty, ise.dtype)
+    pen = jnp.asarray([config.penalty, config.penalty, jnp.pi**2], ise.dtype)
     ise = jnp.where(diverged, pen, ise)
     return Costs(
         ise[0], ise[1], ise[2], diverged, stats.peak_pitch,

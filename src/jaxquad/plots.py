@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _plt():
+def pyplot():
     try:
         import matplotlib
 
@@ -17,13 +17,15 @@ def _plt():
 
 
 def save(fig, path):
-    """Write atomically (temporary file, then rename) and close."""
-    import os
+    """Write atomically (through jaxquad._io.atomic_write) and close."""
+    import io
 
-    tmp = f"{path}.tmp.png"
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    os.replace(tmp, path)
-    _plt().close(fig)
+    from jaxquad._io import atomic_write
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
+    atomic_write(path, buf.getvalue())
+    pyplot().close(fig)
 
 
 def paths_3d(ax, flights, show_reference=True):
@@ -58,7 +60,7 @@ def errors(axes, flights):
 
 def flight_figure(flights, title, path):
     """One figure: 3-D reference and flown paths, and tracking errors over time."""
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(12, 6))
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     paths_3d(ax3, flights)
@@ -69,7 +71,7 @@ def flight_figure(flights, title, path):
 
 
 def errors_figure(flights, title, path):
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     errors(list(axes), flights)
     fig.suptitle(title)
@@ -77,7 +79,7 @@ def errors_figure(flights, title, path):
 
 
 def paths_figure(flights, title, path):
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     paths_3d(ax, flights)
@@ -87,7 +89,7 @@ def paths_figure(flights, title, path):
 
 def line_figure(series, xlabel, ylabel, title, path, logy=False):
     """series: list of (label, x, y, style)."""
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for label, x, y, style in series:
         ax.plot(x, y, style, label=label)
@@ -99,3 +101,34 @@ def line_figure(series, xlabel, ylabel, title, path, logy=False):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     save(fig, path)
+
+
+def convergence_figure(history, refine, path, title, ylabel, reference=None, caption=None):
+    """A tuning job's convergence: GA best / median / best-so-far per generation (rows of
+    ``history.csv``), then the refinement steps (rows of ``refine.csv``), log scale.
+    ``reference``: (label, J) drawn as a horizontal line; ``caption`` under the axes."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(8, 5))
+    gens = [r["generation"] for r in history]
+    ax.plot(gens, [r["best"] for r in history], "o-", ms=3, label="GA: best of generation")
+    ax.plot(gens, [r["median"] for r in history], "s--", ms=3, label="GA: median of generation")
+    ax.plot(gens, [r["best_so_far"] for r in history], "k-", label="GA: best so far")
+    if refine:
+        steps = [len(gens) + r["step"] + 1 for r in refine]
+        ax.plot(steps, [r["objective"] for r in refine], "r.-", label="refinement (Adam)")
+    if reference is not None:
+        ax.axhline(reference[1], color="gray", ls=":", label=reference[0])
+    ax.set_yscale("log")
+    ax.set_xlabel("GA generation, then gradient-refinement step")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if caption:
+        add_caption(fig, caption)
+    save(fig, path)
+
+
+def add_caption(fig, text):
+    """A wrapped caption under the axes."""
+    fig.text(0.01, -0.01, text, wrap=True, ha="left", va="top", fontsize=8)

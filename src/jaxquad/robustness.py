@@ -25,7 +25,6 @@ drag_scale=...)`` flies.
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
@@ -35,7 +34,6 @@ DELAY_MAX = 0.1  # s: the top of the grid (100 ms)
 MASS_SCALES = (0.8, 1.2)
 DRAG_SCALES = (0.6, 1.6)
 CORNERS = tuple((m, d) for m in MASS_SCALES for d in DRAG_SCALES)
-LAW_CHOICES = {"1": (1,), "2": (2,), "both": (1, 2)}
 ROW_FIELDS = (
     "mass_scale", "drag_scale", "ise_mean", "n_diverged", "peak_pitch_max", "ratio_to_nominal",
 )  # fmt: skip
@@ -316,56 +314,3 @@ def format_report(report, header="") -> str:
                 f"{pitch:>17}"
             )
     return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def add_cli(sub):
-    from jaxquad import cli
-
-    r = sub.add_parser(
-        "robustness",
-        help="delay margin and mass/drag corners of a gain set",
-        description="Per law: the delay margin (grid 0-100 ms in 5 ms steps, sampled control) "
-        "and the plant corners mass x {0.8, 1.2}, drag x {0.6, 1.6} (the controller keeps the "
-        "nominal model), over every wind speed x gust seed.",
-    )
-    r.add_argument("--law", default="both", help="1, 2 or both")
-    r.add_argument("--wind-speeds", default="0,1,5,10", help="comma-separated [m/s]")
-    r.add_argument("--seeds", default="0-15", help="gust seeds, e.g. 0-15")
-    r.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
-    r.add_argument("--json", action="store_true", help="one JSON list, one object per law")
-    cli._add_scenario_flags(r)
-    r.set_defaults(func=_cmd_robustness)
-
-
-def _cmd_robustness(args):
-    import jaxquad as jq
-    from jaxquad import cli
-
-    laws = LAW_CHOICES.get(args.law)
-    if laws is None:
-        raise cli.UsageError(f"--law: accepted 1, 2 or both, got {args.law!r}")
-    speeds = cli._parse_list(args.wind_speeds, "wind-speeds")
-    if not speeds:
-        raise cli.UsageError("--wind-speeds: need at least one speed")
-    bad = [v for v in speeds if not math.isfinite(v) or v < 0]
-    if bad:
-        raise cli.UsageError(f"--wind-speeds: speeds must be finite and >= 0 m/s, got {bad[0]:g}")
-    seeds = cli.parse_seeds(args.seeds)
-    cfg = cli._config_from(args)
-    gains = cli.load_gains(args.gains, args.gain)
-    delay_grid(cfg.dt)  # fail before any flight
-    winds = jq.wind_batch(speeds, seeds, direction=args.wind_direction, turbulence=args.turbulence)
-    report = assess(gains, cfg, winds, laws, detail=not args.json)
-    if args.json:
-        print(json.dumps(report, allow_nan=False))
-        return
-    header = (
-        f"robustness of gains {args.gains!r} ({getattr(args, 'scenario', 'paper')} scenario, "
-        f"{cfg.duration:g} s at dt = {cfg.dt:g} s): {len(speeds) * len(seeds)} flights per "
-        f"plant (W = {', '.join(f'{w:g}' for w in speeds)} m/s x {len(seeds)} seeds, I_h = "
-        f"{args.turbulence:g}); ISE mean and peak pitch over the flights that flew"
-    )
-    print(format_report(report, header))

@@ -696,28 +696,3 @@ def _convergence_plot(meta, out, job, log):
         _objective_label(job), f"tuning job '{job.name}': convergence",
         os.path.join(out, "convergence.png"), logy=True,
     )  # fmt: skip
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def add_cli(sub):
-    t = sub.add_parser("tune", help="run a tuning job (GA + optax refinement)")
-    t.add_argument("job", help="TOML job file, e.g. tuning/paper.toml")
-    t.add_argument("--out", help="output folder (default results/tuning/<job name>/)")
-    t.add_argument("--resume", action="store_true", help="continue from the folder's checkpoint")
-    t.set_defaults(func=_cmd_tune)
-
-
-def _cmd_tune(args):
-    job = load_job(args.job)
-    if job.x64:  # the application, not the library, switches x64 on
-        jax.config.update("jax_enable_x64", True)
-    out = args.out or os.path.join("results", "tuning", job.name)
-    t0 = time.perf_counter()
-    summary = run_job(job, out, resume=args.resume)
-    print(
-        f"{job.name}: J ga {summary['objective_ga']:.6g}, "
-        f"refined {summary['objective_refined']:.6g}, kept {summary['kept']}; "
-        f"{time.perf_counter() - t0:.1f} s; outputs in {out}"
-    )

@@ -1,0 +1,5 @@
+import sys
+
+from jaxquad.cli import main
+
+sys.exit(main())

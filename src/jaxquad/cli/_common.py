@@ -1,0 +1,155 @@
+"""What every command shares: the one-line error, the parser, the scenario flags, gains,
+seeds and lists, and the output checks made before any computing."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+
+PREFIX = "jaxquad: "  # every error the command prints starts so
+SCENARIOS = ("paper", "flight")
+GAIN_NAMES = "lambda_v, alpha_v, mu_v, lam (lambda), k_v (kV), k_q (kQ)"
+
+
+class UsageError(Exception):
+    """A user error: reported as one line on stderr, exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with defaults shown in --help and errors as :class:`UsageError`."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def error(self, message):  # one line, exit 2
+        command = self.prog.removeprefix("jaxquad").strip()
+        raise UsageError(f"{command}: {message}" if command else message)
+
+
+# flag dest -> Config field (flags left out keep the scenario's value)
+CONFIG_FLAGS = (
+    "plant", "wind_coupling", "ii_form", "law2_start", "path", "duration", "dt", "start",
+    "actuators", "control", "delay", "mass_scale", "drag_scale", "altitude_ki",
+)  # fmt: skip
+
+
+def add_scenario_flags(p, gains=True) -> None:
+    """The Config flags (defaults: the scenario's, docs/model.md §11 and §21), gains, x64."""
+    g = p.add_argument_group("scenario (Config fields; a flag left out keeps the scenario's)")
+    g.add_argument(
+        "--scenario", choices=SCENARIOS, default="paper",
+        help="paper: the paper's idealised loop (Config defaults); flight: Config.flight() "
+        "(air-relative wind, trimmed start, rotors, sampled control with 20 ms delay, "
+        "altitude integral)",
+    )  # fmt: skip
+    g.add_argument("--plant", choices=["nonholonomic", "rigid-body"])
+    g.add_argument("--wind-coupling", choices=["along-heading", "air-relative"])
+    g.add_argument("--ii-form", choices=["derived", "paper"])
+    g.add_argument("--law2-start", choices=["reference", "bumpless"])
+    g.add_argument("--path", choices=["helix", "figure8", "line"])
+    g.add_argument("--duration", type=float, help="T [s]")
+    g.add_argument("--dt", type=float, help="RK4 step [s]; T / dt must be an integer")
+    g.add_argument("--start", choices=["hover", "trim"], help="hover, or trimmed on the path")
+    g.add_argument("--actuators", choices=["ideal", "rotors"], help="ideal, or four rotors")
+    g.add_argument("--control", choices=["continuous", "sampled"], help="sampled: every dt")
+    g.add_argument(
+        "--delay", type=float, metavar="SECONDS",
+        help="input delay [s], a multiple of dt (sampled control only)",
+    )  # fmt: skip
+    g.add_argument("--mass-scale", type=float, help="plant mass and inertias x this (> 0)")
+    g.add_argument("--drag-scale", type=float, help="plant drag x this (> 0)")
+    g.add_argument("--altitude-ki", type=float, help="altitude-loop integral gain [1/s^3]")
+    if gains:
+        g.add_argument(
+            "--gains", default="paper",
+            help=f"'paper' or a JSON file naming all six gains: {GAIN_NAMES}",
+        )  # fmt: skip
+        g.add_argument(
+            "--gain", action="append", default=[], metavar="NAME=VALUE",
+            help=f"override one gain; NAME is one of {GAIN_NAMES}",
+        )  # fmt: skip
+    g.add_argument("--wind-direction", type=float, default=math.pi / 2, help="beta_w [rad]")
+    g.add_argument("--x64", action="store_true", help="compute in float64")
+
+
+def config_from(args, **extra):
+    """``Config.flight(**flags)`` under ``--scenario flight``, else ``Config(**flags)``;
+    flags given explicitly override the scenario. Bad values raise ValueError."""
+    from jaxquad import Config
+
+    kw = {k: getattr(args, k) for k in CONFIG_FLAGS if getattr(args, k, None) is not None}
+    kw.update(extra)
+    return Config.flight(**kw) if args.scenario == "flight" else Config(**kw)
+
+
+def load_gains(spec: str, overrides=()):
+    """'paper' or a gains file (all six fields), then NAME=VALUE overrides."""
+    from jaxquad import Gains
+    from jaxquad._gains import check_gains
+    from jaxquad._io import read_gains
+
+    gains = Gains.paper() if spec == "paper" else read_gains(spec)
+    values = {}
+    for item in overrides:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"--gain: expected NAME=VALUE, got {item!r}")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise UsageError(f"--gain: {name.strip()} must be a number, got {value!r}") from None
+    gains = Gains.from_dict(values, base=gains)
+    check_gains(gains)
+    return gains
+
+
+def parse_list(text: str, flag: str, kind=float) -> list:
+    """'0,1,5' -> [0.0, 1.0, 5.0]; an empty item or a non-number is an error."""
+    items = [v.strip() for v in text.split(",")]
+    try:
+        values = [kind(v) for v in items]
+    except ValueError:
+        values = None
+    if values is None or "" in items or any(isinstance(v, float) and not math.isfinite(v) for v in values):
+        raise UsageError(f"--{flag}: expected a comma-separated list of numbers, got {text!r}")
+    return values
+
+
+def parse_seeds(text: str, flag: str = "seeds") -> list[int]:
+    """'0-15' or '0,3,7' (ranges inclusive, ascending) -> list of non-negative ints."""
+    out = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            a, b = (int(lo), int(hi)) if sep else (int(part), int(part))
+        except ValueError:
+            raise UsageError(f"--{flag}: expected e.g. 0-15 or 0,1,2, got {text!r}") from None
+        if b < a:
+            raise UsageError(f"--{flag}: range {part.strip()} is descending; write {b}-{a}")
+        out += range(a, b + 1)
+    return out
+
+
+def check_seed(seed: int, flag: str = "seed") -> int:
+    if seed < 0:
+        raise UsageError(f"--{flag}: must be a non-negative integer, got {seed}")
+    return seed
+
+
+def check_plot(path: str | None, flag: str = "plot") -> None:
+    """Before any computing: the figure's folder exists and matplotlib is installed."""
+    if path is None:
+        return
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise UsageError(f"--{flag}: folder {folder!r} does not exist")
+    require_matplotlib(f"--{flag}")
+
+
+def require_matplotlib(what: str) -> None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise UsageError(f"{what} needs matplotlib: pip install 'jaxquad[plot]'") from None
