@@ -18,6 +18,7 @@ def _batch_mean(cfg):
     return jax.jit(lambda g: jq.evaluate(g, cfg, WINDS).ise.mean())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cfg, gains", [(CFG1, GAINS), (CFG2, FLY2)], ids=["law1", "law2"])
 def test_gradient_matches_central_differences(cfg, gains):
     f = _batch_mean(cfg)
@@ -64,7 +65,11 @@ def test_mixed_healthy_and_diverged_batch():
     winds = jq.wind_batch([1.0, 300.0, 5.0], [0], turbulence=0.0)
     mixed = jq.evaluate(GAINS, CFG1, winds)
     assert mixed.diverged.tolist() == [False, True, False]
-    assert float(mixed.ise[1]) == CFG1.penalty
+    assert float(mixed.ise[1]) == float(mixed.ise_planar[1]) == CFG1.penalty == 1e4
+    # the heading ISE of a diverged flight is its bound pi^2 rad^2, not the penalty in m^2;
+    # every flight that flew stays below max_position_error^2 < penalty
+    assert float(mixed.ise_heading[1]) == pytest.approx(np.pi**2, rel=1e-15)
+    assert float(np.asarray(mixed.ise)[[0, 2]].max()) < CFG1.max_position_error**2 < CFG1.penalty
     for i in (0, 2):
         w = jax.tree.map(lambda a, i=i: a[i : i + 1], winds)
         alone = jq.evaluate(GAINS, CFG1, w)
@@ -79,8 +84,9 @@ def test_mixed_healthy_and_diverged_batch():
     np.testing.assert_array_equal(tr.position[k], tr.position[-1])
 
 
+@pytest.mark.slow
 def test_diverging_gains_give_finite_gradient():
-    """Law 2 with the paper's gains diverges (spec section 5): penalty, zero gradient."""
+    """Law 2 with the paper's gains diverges (docs/model.md §22): penalty, zero gradient."""
     cfg = jq.Config(law=2, duration=16.0, dt=0.02)
     winds = jq.wind_batch([0.0], [0], turbulence=0.0)
     c = jq.evaluate(GAINS, cfg, winds)
@@ -89,6 +95,7 @@ def test_diverging_gains_give_finite_gradient():
     assert all(float(v) == 0.0 for v in grad)
 
 
+@pytest.mark.slow
 def test_zero_velocity_command_is_nan_free():
     """Bumpless law-2 start: V_c(0) = v_xy(0) = 0 at hover, the heading gate's corner."""
     cfg = CFG2.replace(law2_start="bumpless")
@@ -113,6 +120,7 @@ def test_float32_keeps_its_dtype_and_agrees():
     assert tr.position.dtype == jnp.float32
 
 
+@pytest.mark.slow
 def test_rigid_body_diverges_on_default_path_but_flies_gentle_turns():
     """Spec section 1: with roll at zero the rigid-body plant builds side-slip in turns."""
     cfg = jq.Config(plant="rigid-body", duration=20.0, dt=0.01)

@@ -1,37 +1,50 @@
-"""The benchmark's agreement checks really compare implementations, and a tiny run writes a
-parseable bench.json with the expected keys. Timings are never asserted."""
+"""The benchmark (benchmarks/, ``python -m benchmarks.bench``): its agreement checks really
+compare implementations, its command line fails cleanly, and a tiny run writes a parseable
+bench.json with the expected keys. Timings are never asserted."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import jaxquad as jq
-from jaxquad import _peers, bench
+from benchmarks import _agreement, _runs, bench, numba_speed, peers
+from benchmarks._flights import gains_for
+from benchmarks._report import format_report
 
+ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(duration=1.0, dt=0.01)
 
 
 def _gains64(law=1):
-    return bench.gains_for(law, "flying", np.float64)
+    return gains_for(law, "flying", np.float64)
 
 
-@pytest.mark.parametrize("law", [1, 2])
-def test_check_agreement_passes_on_the_real_peers(law):
+@pytest.mark.parametrize(
+    "law,names,info",
+    [(1, ("numpy", "numba"), ()),
+     pytest.param(2, ("numpy", "numba", "numba-scalar"), ("numba-float32",),
+                  marks=pytest.mark.slow)],
+)  # fmt: skip
+def test_check_agreement_passes_on_the_real_peers(law, names, info):
     cfg = jq.Config(law=law, **TINY)
-    peers = ("numpy", "numba") if _peers.numba_available() else ("numpy",)
-    res = bench.check_agreement(cfg, _gains64(law), 2, peers)
+    res = _agreement.check_agreement(cfg, _gains64(law), 2, names, info=info)
     assert res["passed"] and res["n_flights"] == 2
-    for name in peers:
+    for name in names:
         r = res["peers"][name]
         assert r["passed"] and r["diverged_equal"]
         assert set(r["max_rel"]) == {"ise", "ise_planar", "ise_heading"}
-        assert max(r["max_rel"].values()) < 1e-10
+        assert max(r["max_rel"].values()) < 1e-12
+    for name in info:  # the float32 numba peer: close, but float32
+        assert 1e-9 < max(res["info"][name]["max_rel"].values()) < 1e-4
 
 
 def test_check_agreement_catches_a_wrong_peer(monkeypatch):
     """A peer off by 1e-5 relative in one ISE, or with a flipped divergence flag, fails."""
-    real = _peers.numpy_evaluate
+    real = peers.numpy_evaluate
 
     def off(*a, **k):
         out = real(*a, **k)
@@ -44,15 +57,18 @@ def test_check_agreement_catches_a_wrong_peer(monkeypatch):
         return out
 
     cfg = jq.Config(law=1, **TINY)
-    monkeypatch.setattr(bench, "_peer_fn", lambda name: off)
-    res = bench.check_agreement(cfg, _gains64(), 2, ("numpy",))
+    monkeypatch.setitem(_agreement.PEERS, "numpy", off)
+    res = _agreement.check_agreement(cfg, _gains64(), 2, ("numpy",))
     assert not res["passed"] and not res["peers"]["numpy"]["passed"]
     assert res["peers"]["numpy"]["max_rel"]["ise_heading"] == pytest.approx(1e-5, rel=1e-3)
     assert res["peers"]["numpy"]["max_rel"]["ise"] < 1e-10
 
-    monkeypatch.setattr(bench, "_peer_fn", lambda name: flipped)
-    res = bench.check_agreement(cfg, _gains64(), 2, ("numpy",))
+    monkeypatch.setitem(_agreement.PEERS, "numpy", flipped)
+    res = _agreement.check_agreement(cfg, _gains64(), 2, ("numpy",))
     assert not res["passed"] and not res["peers"]["numpy"]["diverged_equal"]
+
+    res = _agreement.check_agreement(cfg, _gains64(), 2, (), info=("numpy",))
+    assert res["passed"] and not res["info"]["numpy"]["passed"]  # info peers are not gated
 
 
 def test_check_agreement_uses_the_wind_the_core_flies(monkeypatch):
@@ -61,11 +77,11 @@ def test_check_agreement_uses_the_wind_the_core_flies(monkeypatch):
 
     def spy(gains, grid, **kw):
         seen["grid"], seen["kw"] = grid, kw
-        return _peers.numpy_evaluate(gains, grid, **kw)
+        return peers.numpy_evaluate(gains, grid, **kw)
 
     cfg = jq.Config(law=1, **TINY)
-    monkeypatch.setattr(bench, "_peer_fn", lambda name: spy)
-    bench.check_agreement(cfg, _gains64(), 2, ("numpy",))
+    monkeypatch.setitem(_agreement.PEERS, "numpy", spy)
+    _agreement.check_agreement(cfg, _gains64(), 2, ("numpy",))
     grid = seen["grid"]
     assert grid.shape == (2, cfg.n_steps + 1, 3) and grid.dtype == np.float64
     assert np.std(grid[0, :, 0]) > 0  # flight 0 has gusts (5 m/s mean)
@@ -75,24 +91,40 @@ def test_check_agreement_uses_the_wind_the_core_flies(monkeypatch):
 def test_check_agreement_needs_float64():
     cfg = jq.Config(law=1, **TINY)
     with pytest.raises(ValueError, match="float64"):
-        bench.check_agreement(cfg, bench.gains_for(1, "flying", np.float32), 2, ("numpy",))
+        _agreement.check_agreement(cfg, gains_for(1, "flying", np.float32), 2, ("numpy",))
 
 
 def test_scipy_gate_compares_dop853_with_rk4(monkeypatch):
-    res = bench.check_scipy(1, _gains64())
+    res = _agreement.check_scipy(1, _gains64())
     assert res["passed"] and res["rel"] < 1e-6 and 1e-3 < res["rk4_ise"] < 1.0
-    real = _peers.scipy_solve_ivp_ise
-    monkeypatch.setattr(_peers, "scipy_solve_ivp_ise", lambda *a, **k: real(*a, **k) * 1.001)
-    res = bench.check_scipy(1, _gains64())
+    real = peers.scipy_solve_ivp_ise
+    monkeypatch.setattr(peers, "scipy_solve_ivp_ise", lambda *a, **k: real(*a, **k) * 1.001)
+    res = _agreement.check_scipy(1, _gains64())
     assert not res["passed"] and res["rel"] == pytest.approx(1e-3, rel=1e-2)
 
 
+def test_ratios_pair_each_jaxquad_row_with_the_peer_row_of_its_dtype():
+    def row(impl, dtype, rate, batch=64):
+        return {"impl": impl, "law": 1, "dtype": dtype, "batch": batch, "steps_per_s": rate}
+
+    rows = [row("jaxquad", "float32", 8.0), row("jaxquad", "float64", 6.0),
+            row("numba", "float32", 4.0), row("numba", "float64", 2.0),
+            row("numpy", "float64", 1.0), row("numpy", "float64", 1.0, batch=1)]  # fmt: skip
+    got = {(r["jaxquad_dtype"], r["peer"], r["peer_dtype"]): r["ratio"] for r in _runs.ratios(rows)}
+    assert got == {
+        ("float32", "numba", "float32"): 2.0, ("float64", "numba", "float64"): 3.0,
+        ("float32", "numpy", "float64"): 8.0, ("float64", "numpy", "float64"): 6.0,
+    }  # fmt: skip
+
+
 EXPECTED_KEYS = {
-    "schema", "complete", "created", "machine", "settings", "agreement", "forward", "ratios",
-    "float32_accuracy", "gradient", "ga_generation", "skipped", "failed", "elapsed_s",
+    "schema", "complete", "created", "command", "machine", "settings", "agreement",
+    "forward", "ratios", "float32_accuracy", "gradient", "ga_generation", "skipped",
+    "failed", "elapsed_s",
 }  # fmt: skip
 
 
+@pytest.mark.slow
 def test_tiny_run_writes_the_json(tmp_path, capsys):
     out = tmp_path / "sub" / "bench.json"
     argv = [
@@ -104,29 +136,29 @@ def test_tiny_run_writes_the_json(tmp_path, capsys):
     assert bench.main(argv) == 0
     printed = capsys.readouterr().out
     assert "law 1: M rollout-steps/s" in printed and str(out) in printed
+    assert "naive scalar numba" in printed and "numba (SIMD across flights)" in printed
     data = json.loads(out.read_text())
     assert EXPECTED_KEYS <= set(data)
     assert data["complete"] and data["failed"] == []
+    assert data["command"] == ["python -m benchmarks.bench", *argv]
     assert not list(out.parent.glob(".*tmp*"))  # the atomic write left no temporary
     m = data["machine"]
-    for key in ("platform", "cpu_count", "jax", "devices", "device_count", "XLA_FLAGS"):
+    for key in ("cores", "cpu", "jax", "devices", "device_count", "XLA_FLAGS", "numba"):
         assert key in m
     st = data["settings"]
     assert st["n_steps"] == 100 and st["laws"] == [1] and st["batches"] == [1]
-    assert data["agreement"]["law1"]["passed"]
-    assert data["agreement"]["law1"]["scipy"]["passed"]
-    assert "timed_rk45_vs_rk4_rel" in data["agreement"]["law1"]["scipy"]
+    ag = data["agreement"]["law1"]
+    assert ag["passed"] and set(ag["peers"]) == {"numpy", "numba", "numba-scalar"}
+    assert ag["scipy"]["passed"] and "timed_rk45_vs_rk4_rel" in ag["scipy"]
     impls = {(r["impl"], r["dtype"], r["batch"]) for r in data["forward"]}
-    assert {("jaxquad", "float32", 1), ("jaxquad", "float64", 1), ("numpy", "float64", 1)} <= impls
-    assert ("scipy", "float64", 1) in impls
+    assert {("jaxquad", "float32", 1), ("jaxquad", "float64", 1), ("numpy", "float64", 1),
+            ("numba", "float32", 1), ("numba", "float64", 1), ("numba-scalar", "float64", 1),
+            ("scipy", "float64", 1)} == impls  # fmt: skip
     for r in data["forward"]:
         assert r["steps_per_s"] > 0 and r["repeats"] == 1 and r["n_steps"] == 100
     jax_rows = [r for r in data["forward"] if r["impl"] == "jaxquad"]
     assert all(r["compile_s"] is not None and r["sharded"] in (False, True) for r in jax_rows)
-    peers = {(r["peer"], r["batch"]) for r in data["ratios"]}
-    assert ("numpy", 1) in peers
-    if _peers.numba_available():
-        assert ("numba", 1) in peers
+    assert {(r["peer"], r["peer_dtype"]) for r in data["ratios"]} >= {("numba", "float32")}
     (acc,) = data["float32_accuracy"]
     assert acc["batch"] == 1 and 0 <= acc["max_rel"] < 1e-3
     (g,) = data["gradient"]
@@ -134,13 +166,13 @@ def test_tiny_run_writes_the_json(tmp_path, capsys):
     assert g["memory_bytes"] is None or g["memory_bytes"]["total"] > 0
     ga = data["ga_generation"]
     assert ga["name"] == "smoke" and ga["median_s"] > 0 and ga["n_steps"] == 100
-    assert "bench" in bench.format_report(data)
+    assert "jaxquad bench" in format_report(data)
 
 
 @pytest.mark.parametrize(
     "argv",
     [["--batches", "x"], ["--batches", "0"], ["--dtypes", "float16"], ["--laws", "3"],
-     ["--dt", "0.007"], ["--repeats", "0"], ["--ga-job", "nope.toml"]],
+     ["--dt", "0.007"], ["--repeats", "0"], ["--ga-job", "nope.toml"], ["--no-such-flag"]],
 )  # fmt: skip
 def test_bad_flags_are_one_line_exit_2(argv, tmp_path, capsys):
     assert bench.main([*argv, "--out", str(tmp_path / "b.json")]) == 2
@@ -149,8 +181,32 @@ def test_bad_flags_are_one_line_exit_2(argv, tmp_path, capsys):
     assert not (tmp_path / "b.json").exists()
 
 
-def test_cli_subcommand_is_registered(capsys):
+def test_module_entry_point_runs_from_a_checkout():
+    """``python -m benchmarks.bench`` from the repository root (not an installed module)."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.bench", "--laws", "7"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "--laws" in proc.stderr and proc.stdout == ""
+
+
+def test_the_jaxquad_command_has_no_bench_subcommand(capsys):
     from jaxquad import cli
 
-    assert cli.main(["bench", "--laws", "7"]) == 2
-    assert "--laws" in capsys.readouterr().err
+    assert cli.main(["bench"]) == 2
+    assert "bench" in capsys.readouterr().err
+    import jaxquad
+
+    assert not (Path(jaxquad.__file__).parent / "bench.py").exists()
+
+
+def test_numba_speed_rejects_bad_sizes(capsys):
+    assert numba_speed.main(["--batch", "0"]) == 2
+    assert "--batch" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_numba_speed_measures_both_dtypes():
+    out = numba_speed.measure(batch=8, repeats=1, law=1, duration=0.1, dt=0.01)
+    assert set(out) == {"float32", "float64"}
+    assert all(rate > 0 and len(times) == 1 for rate, times in out.values())

@@ -38,6 +38,8 @@ WINDS = jq.wind_batch([1.0], [0, 1])
         ({"drag_x": -0.1}, r"config\.drag_x: .*\[0, inf\)"),
         ({"filter_bandwidth": 0}, r"config\.filter_bandwidth"),
         ({"max_tilt": float("inf")}, r"config\.max_tilt"),
+        ({"penalty": 2500.0}, r"config\.penalty: must exceed max_position_error\^2 = 2500"),
+        ({"max_position_error": 200.0}, r"config\.penalty: must exceed .* 40000"),
     ],
 )
 def test_bad_config(kwargs, match):
@@ -87,6 +89,7 @@ def test_bad_shapes():
         jq.evaluate(GAINS, {"dt": 0.01}, WINDS)
 
 
+@pytest.mark.slow
 def test_checks_skip_traced_values():
     """Under grad the gain check must not touch tracers (and still computes)."""
     g = jax.grad(lambda lam: jq.evaluate(GAINS._replace(lam=lam), CFG, WINDS).ise.sum())(30.0)

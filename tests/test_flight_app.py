@@ -15,6 +15,7 @@ import pytest
 import jaxquad as jq
 from jaxquad import cli, tuning
 from jaxquad._summary import format_rows, summarize
+from jaxquad.cli._common import config_from
 
 FLIGHT_TOML = os.path.join(os.path.dirname(__file__), "..", "tuning", "flight.toml")
 
@@ -159,6 +160,7 @@ def test_flight_cost_terms_and_diverged_penalty_alone(tmp_path):
     assert tuning.flight_cost(c, plain) is c.ise  # weights 0: the paper's objective itself
 
 
+@pytest.mark.slow
 def test_objective_equals_hand_computation_from_evaluate(tmp_path):
     job = _job(
         tmp_path,
@@ -185,6 +187,7 @@ def test_objective_equals_hand_computation_from_evaluate(tmp_path):
     np.testing.assert_allclose(np.asarray(j), [want, want], rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_randomised_plants_deterministic_in_range_and_used(tmp_path):
     text = TINY + "[randomize]\nmass_scale = [0.8, 1.2]\ndrag_scale = [0.6, 1.6]\n"
     job = _job(tmp_path, text)
@@ -226,12 +229,12 @@ def _args(*argv):
 
 
 def test_cli_scenario_builds_the_preset_and_flags_override_it():
-    assert cli._config_from(_args()) == jq.Config()
-    assert cli._config_from(_args("--scenario", "paper")) == jq.Config()
-    assert cli._config_from(_args("--scenario", "flight")) == jq.Config.flight()
-    got = cli._config_from(_args("--scenario", "flight", "--delay", "0.03", "--dt", "0.01"))
+    assert config_from(_args()) == jq.Config()
+    assert config_from(_args("--scenario", "paper")) == jq.Config()
+    assert config_from(_args("--scenario", "flight")) == jq.Config.flight()
+    got = config_from(_args("--scenario", "flight", "--delay", "0.03", "--dt", "0.01"))
     assert got == jq.Config.flight(delay=0.03, dt=0.01)
-    got = cli._config_from(
+    got = config_from(
         _args(
             "--scenario", "flight", "--start", "hover", "--actuators", "ideal", "--mass-scale",
             "1.2", "--drag-scale", "0.6", "--altitude-ki", "0", "--law2-start", "reference",
@@ -242,9 +245,9 @@ def test_cli_scenario_builds_the_preset_and_flags_override_it():
         law2_start="reference",
     )  # fmt: skip
     assert got == want
-    got = cli._config_from(_args("--start", "trim", "--control", "sampled", "--delay", "0.01"))
+    got = config_from(_args("--start", "trim", "--control", "sampled", "--delay", "0.01"))
     assert got == jq.Config(start="trim", control="sampled", delay=0.01)
-    assert cli._config_from(_args("--scenario", "flight"), law=2).law == 2
+    assert config_from(_args("--scenario", "flight"), law=2).law == 2
 
 
 @pytest.mark.parametrize(

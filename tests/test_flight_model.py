@@ -81,6 +81,7 @@ def _ise(cfg, wind=None):
     return float(jq.rollout(PAPER, cfg, wind).ise)
 
 
+@pytest.mark.slow
 def test_stiff_rotors_match_ideal():
     base = jq.Config(duration=0.5, dt=1e-4, initial_offset=(0.0, 0.0, 0.1))
     stiff = base.replace(actuators="rotors", thrust_to_weight=1e3, motor_time_constant=1e-4)
@@ -91,6 +92,7 @@ def test_stiff_rotors_match_ideal():
     assert abs(_ise(soft) - ideal) > 5e-3 * ideal
 
 
+@pytest.mark.slow
 def test_sampled_converges_to_continuous_at_first_order():
     wind = jq.Wind.create(3.0, turbulence=0.0)
     cfg = jq.Config(duration=2.0, initial_offset=OFFSET)
@@ -117,6 +119,7 @@ def test_delay_line_shifts_a_step_by_exactly_the_delay():
     np.testing.assert_array_equal(np.argmax(np.asarray(out[:, 0])), 7 + n_delay)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.0, 0.02])
 def test_closed_loop_applies_the_demand_of_delay_ago(delay):
     cfg = jq.Config(duration=0.5, dt=0.005, control="sampled", delay=delay, initial_offset=OFFSET)
@@ -161,6 +164,7 @@ def test_trim_is_an_equilibrium_of_the_plant(coupling, speed):
         assert v_air == pytest.approx(math.hypot(1.0, speed), rel=1e-14)
 
 
+@pytest.mark.slow
 def test_trim_removes_the_start_transient():
     wind = jq.Wind.create(0.0, seed=0)
     peak = {
@@ -170,6 +174,7 @@ def test_trim_removes_the_start_transient():
     assert peak["trim"] <= peak["hover"] / 5, peak
 
 
+@pytest.mark.slow
 def test_law2_bumpless_starts_from_the_air_velocity():
     cfg = jq.Config.flight(law=2, duration=0.01, dt=0.005)
     tr = jq.rollout(PAPER, cfg, jq.Wind.create(5.0, turbulence=0.0))
@@ -182,6 +187,7 @@ def test_law2_bumpless_starts_from_the_air_velocity():
 # --------------------------------------------------------------------------- mismatch
 
 
+@pytest.mark.slow
 def test_unit_scales_are_the_default_bit_for_bit():
     winds = jq.wind_batch([0.0, 5.0], [0, 1])
     cfg = jq.Config(duration=1.0, dt=0.01)
@@ -195,6 +201,7 @@ def test_unit_scales_are_the_default_bit_for_bit():
     assert not np.allclose(a.ise, c.ise, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_controller_keeps_the_nominal_mass():
     cfg = jq.Config(duration=0.1, dt=0.01)
     u1 = [float(jq.rollout(PAPER, cfg.replace(mass_scale=s)).inputs[0, 0]) for s in (1.0, 1.2)]
@@ -203,6 +210,7 @@ def test_controller_keeps_the_nominal_mass():
     np.testing.assert_allclose(u1, [expected, expected], rtol=1e-13)
 
 
+@pytest.mark.slow
 def test_per_flight_plants_equal_one_plant_at_a_time():
     cfg = jq.Config.flight(duration=0.5, dt=0.01)
     winds = jq.wind_batch([1.0, 5.0], [0])
@@ -221,6 +229,7 @@ def _altitude_error(cfg):
     return float(tr.error[-1, 2])
 
 
+@pytest.mark.slow
 def test_altitude_integral_removes_the_mass_error():
     cfg = jq.Config(path="line", duration=16.0, dt=0.02, mass_scale=1.2)
     without = _altitude_error(cfg)
@@ -228,6 +237,7 @@ def test_altitude_integral_removes_the_mass_error():
     assert abs(_altitude_error(cfg.replace(altitude_ki=8.0))) < 1e-5
 
 
+@pytest.mark.slow
 def test_altitude_integral_poles():
     cfg = jq.Config(path="line", altitude_ki=8.0, drag_x=0.0, drag_y=0.0, drag_z=0.0)
     ref0 = jq.reference(lambda t: jnp.stack([t, 0 * t, 1 + 0 * t]), jnp.asarray(0.0))
@@ -243,6 +253,7 @@ def test_altitude_integral_poles():
 # --------------------------------------------------------------------------- metrics
 
 
+@pytest.mark.slow
 def test_metrics_against_their_definitions():
     cfg = jq.Config.flight(duration=2.0, law=2)
     tr = jq.rollout(PAPER._replace(mu_v=jnp.asarray(3.13)), cfg, jq.Wind.create(1.0, seed=3))
@@ -260,6 +271,7 @@ def test_metrics_against_their_definitions():
     assert float(ideal.saturation) == 0.0 and float(ideal.effort) > 0
 
 
+@pytest.mark.slow
 def test_flight_objective_gradient_equals_finite_differences():
     cfg = jq.Config.flight(duration=1.0, dt=0.01, law=2)
     winds = jq.wind_batch([0.0, 1.0], [0])

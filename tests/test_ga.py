@@ -1,4 +1,5 @@
-"""Tests of the genetic algorithm in jaxquad._ga (minimiser, NaN as worst, elitism, bounds)."""
+"""Tests of the genetic algorithm in jaxquad._ga (minimiser, NaN as worst, elitism, bounds)
+and of the tuning job's generation, which is one ask / evaluate / tell."""
 
 import jax
 import jax.numpy as jnp
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 
 from jaxquad._ga import GAParams, GAState, ga_ask, ga_init, ga_minimize, ga_step, ga_tell
+from jaxquad.tuning._run import RunContext, _generation_fn
 
 X_STAR = np.array([0.3, -1.2, 2.0, 0.7])
 
@@ -163,3 +165,25 @@ def test_operators_crossover_and_mutation_switches():
     old, new = next_gen(crossover_rate=1.0, mutation_rate=0.0)
     assert np.sum(~np.isin(new, old)) > 8
     assert np.all(new >= -3.0) and np.all(new <= 3.0)
+
+
+def test_tuning_generation_is_one_ga_step():
+    """The tuning job's jitted generation (ask, population objective, tell) is ga_step."""
+    lower, upper = box(4, -3.0, 3.0)
+    params = GAParams(pop_size=16, n_elite=2)
+    job = type("Job", (), {"ga": params})()
+
+    def population(pop):  # the tuning objective's shape: (J per individual, diverged share)
+        return sphere(pop), jnp.asarray(0.0)
+
+    ctx = RunContext(job, "", None, lower.dtype, lower, upper, None, population, 0.0)
+    generation = _generation_fn(ctx)
+    mine = theirs = ga_init(jax.random.PRNGKey(9), lower, upper, params)
+    for _ in range(4):
+        mine, fit, div = generation(mine)
+        theirs, f = ga_step(theirs, sphere, lower, upper, params)
+        np.testing.assert_array_equal(np.asarray(fit), np.asarray(f))
+        for a, b in zip(jax.tree.leaves(mine), jax.tree.leaves(theirs), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert int(mine.generation) == 4 and float(div) == 0.0
+    assert float(mine.best_f) <= float(np.min(np.asarray(fit)))

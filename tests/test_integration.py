@@ -11,6 +11,7 @@ scipy_integrate = pytest.importorskip("scipy.integrate")
 GAINS = jq.Gains.paper()
 
 
+@pytest.mark.slow
 def test_rk4_observed_order():
     winds = jq.wind_batch([5.0], [0], turbulence=0.0)
     ise = []
@@ -41,6 +42,7 @@ def _scan_and_dop853(speed, direction):
     "speed, direction", [(0.0, np.pi / 2), (10.0, -np.pi / 2), (10.0, 0.0)],
     ids=["calm", "10-lateral-minus-Y", "10-headwind"],
 )  # fmt: skip
+@pytest.mark.slow
 def test_scan_matches_dop853(speed, direction):
     """ISE of the scan at dt = 1.25 ms equals solve_ivp(DOP853, rtol 1e-10) of the same
     vector field to 1e-6 relative."""

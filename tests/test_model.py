@@ -32,6 +32,7 @@ YAW = [7, 8]  # psi, psi_dot
 ALTITUDE = [2, 4]  # z, z_dot
 
 
+@pytest.mark.slow
 def test_derived_form_has_designed_poles():
     lam, kv, kq = float(GAINS.lam), float(GAINS.k_v), float(GAINS.k_q)
     eig = np.sort_complex(np.linalg.eigvals(_block(_trim_jacobian("derived"), SPEED_PITCH)))

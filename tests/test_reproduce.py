@@ -1,10 +1,15 @@
-"""``jaxquad reproduce --quick``: every output exists and parses, Table II equals a direct
-``jaxquad.evaluate`` of the same gains and winds, and diverged seeds are counted, not
-averaged. The tuning outputs are a small folder written here (no tuning job runs)."""
+"""``jaxquad reproduce``: every output of a ``--quick`` run exists and parses, Table II
+equals a direct ``jaxquad.evaluate`` of the same gains and winds, diverged seeds are
+counted, not averaged; the checks made before any computing (float64, the output folder,
+the tuning outputs) and the claims. The tuning outputs of the quick run are a small folder
+written here (no tuning job runs)."""
 
-import argparse
 import json
 import math
+import os
+import subprocess
+import sys
+import tempfile
 
 import jax
 import jax.numpy as jnp
@@ -12,9 +17,13 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
-from jaxquad import _reproduce_flight as flight
 from jaxquad import reproduce
-from jaxquad.cli import UsageError, _Parser
+from jaxquad.cli import build_parser
+from jaxquad.cli._common import UsageError
+from jaxquad.reproduce import _claims, _run, _tables, _tuned
+from jaxquad.reproduce import _flight as flight
+from jaxquad.reproduce._flight_tables import flight_markdown
+from jaxquad.reproduce._rows import rows_of
 
 TUNED = {"lambda_v": 5.0, "alpha_v": 5.0, "mu_v": 3.0, "lam": 30.0, "k_v": 7.0, "k_q": 3.0}
 # the paper's gains with mu_v = 3.13 (flight-scenario spec section 9: flies law 2 up to W = 5)
@@ -26,22 +35,20 @@ HISTORY = (
 )
 
 
-def _parser():
-    p = _Parser(prog="jaxquad")
-    reproduce.add_cli(p.add_subparsers(dest="command", required=True, parser_class=_Parser))
-    return p
+def _tuning_dir(folder, gains=TUNED):
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "best_gains.json").write_text(json.dumps(gains))
+    (folder / "history.csv").write_text(HISTORY)
+    return folder
 
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     """One ``reproduce --quick`` through the CLI parser into a temporary folder."""
-    tdir = tmp_path_factory.mktemp("tuning")
-    (tdir / "best_gains.json").write_text(json.dumps(TUNED))
-    (tdir / "history.csv").write_text(HISTORY)
-    fdir = tmp_path_factory.mktemp("flight_tuning")
-    (fdir / "best_gains.json").write_text(json.dumps(FLIGHT_TUNED))
+    tdir = _tuning_dir(tmp_path_factory.mktemp("tuning"))
+    fdir = _tuning_dir(tmp_path_factory.mktemp("flight_tuning"), FLIGHT_TUNED)
     out = tmp_path_factory.mktemp("results")
-    args = _parser().parse_args(
+    args = build_parser().parse_args(
         ["reproduce", "--quick", "--out", str(out), "--tuning-dir", str(tdir),
          "--flight-tuning-dir", str(fdir)]
     )  # fmt: skip
@@ -51,6 +58,7 @@ def quick(tmp_path_factory):
     return out, rows, meta
 
 
+@pytest.mark.slow
 def test_every_output_exists_and_parses(quick):
     out, rows, meta = quick
     # every output but the head-wind figure (its variant is flown by the full run only)
@@ -64,14 +72,16 @@ def test_every_output_exists_and_parses(quick):
     assert "QUICK SMOKE RUN" in md and "diverged" in md
     for v in ("default", *reproduce.QUICK_VARIANTS):
         assert f"## {v}:" in md
-    assert meta["quick"] is True and meta["wall_seconds"] > 0
+    assert meta["quick"] is True and meta["wall_seconds"] > 0 and meta["out"] == str(out)
     assert "-core CPU" in meta["machine"]["summary"]
     assert len(meta["claims"]) >= 8 and all(
         isinstance(c["reproduced"], bool) for c in meta["claims"]
     )
-    assert not list(out.glob("*.tmp*")), "atomic writes leave no temporary files"
+    assert meta["figures"]["ga_convergence.png"].count(f"{jq.Config().penalty:g} m^2") == 1
+    assert not list(out.glob(".*.tmp-*")), "atomic writes leave no temporary files"
 
 
+@pytest.mark.slow
 def test_rows_have_the_required_keys(quick):
     _, all_rows, _ = quick
     assert isinstance(all_rows, list) and all_rows
@@ -97,6 +107,7 @@ def _strong(values):
     return jq.Gains(*(jnp.asarray(float(v), jnp.float64) for v in values))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("variant", "config_kw", "law", "gains"),
     [
@@ -151,6 +162,7 @@ def _flight_row(rows, gains, law, w, turb):
     return row
 
 
+@pytest.mark.slow
 def test_flight_rows_exist_and_equal_direct_evaluate(quick):
     _, rows, meta = quick
     fl = [r for r in rows if r["variant"] == flight.VARIANT]
@@ -191,6 +203,7 @@ def test_flight_rows_exist_and_equal_direct_evaluate(quick):
     )
 
 
+@pytest.mark.slow
 def test_flight_robustness_rows(quick):
     out, rows, _ = quick
     rb = [r for r in rows if r["variant"] == flight.ROBUST_VARIANT]
@@ -234,8 +247,9 @@ def test_flight_robustness_rows(quick):
     assert "--quick walks the grid only up to 5 ms" in md
 
 
+@pytest.mark.slow
 def test_flight_markdown_says_when_flight_tuned_gains_are_missing(quick, tmp_path):
-    values, note = flight.flight_tuned(str(tmp_path))
+    values, note = _tuned.flight_tuned(str(tmp_path))
     assert values is None and "not found" in note and "skipped" in note
     _, rows, meta = quick
     fl = [r for r in rows if r["variant"] == flight.VARIANT and r["gains"] != "flight-tuned"]
@@ -247,12 +261,13 @@ def test_flight_markdown_says_when_flight_tuned_gains_are_missing(quick, tmp_pat
         robustness_gain_sets=["paper", "tuned"],
         flight_tuned={"dir": str(tmp_path), "note": note, "gains": None},
     )
-    md = flight.markdown(fl, rb, fmeta, reproduce.DAMPED_MU_V)
+    md = flight_markdown(fl, rb, fmeta)
     assert f"*Flight-tuned gains: {note}.*" in md
     assert "(c) flight-tuned" not in md and "| flight-tuned |" not in md
     assert "(a) paper's gains" in md and "| tuned | 1 |" in md
 
 
+@pytest.mark.slow
 def test_diverged_seeds_are_counted_not_averaged(quick):
     out, rows, _ = quick
     rows = [r for r in rows if r["variant"] != flight.ROBUST_VARIANT]
@@ -271,6 +286,17 @@ def test_diverged_seeds_are_counted_not_averaged(quick):
     assert "**diverged 2/2**" in (out / "table2.md").read_text()
 
 
+@pytest.mark.slow
+def test_every_claim_on_the_quick_rows_is_an_entry_or_not_applicable(quick):
+    _, rows, meta = quick
+    entries = [claim(_claims.Facts(rows, meta["steady_state_error"])) for claim in reproduce.CLAIMS]
+    for e in entries:
+        assert e is None or (tuple(e) == reproduce.CLAIM_KEYS and isinstance(e["reproduced"], bool))
+    assert [e for e in entries if e is not None] == meta["claims"]
+    # --quick flies no line-headwind: its three per-case claims x 2 gain sets are left out
+    assert sum(e is None for e in entries) == 6
+
+
 def test_rows_average_only_the_flights_that_flew():
     """A batch with one diverged seed: the mean and std are over the others."""
     seeds = (7, 8, 9)
@@ -285,23 +311,153 @@ def test_rows_average_only_the_flights_that_flew():
     )
     var = reproduce.VARIANTS[0]
     cfg = var.config(1, None)
-    rows = reproduce._rows_of(costs, var, "paper", 1, seeds, cfg, False, "float64")
+    rows = rows_of(costs, var, "paper", 1, seeds, cfg, False, "float64")
     r0 = rows[0]
     assert (r0["wind_speed"], r0["turbulence"], r0["n_seeds"], r0["n_diverged"]) == (0.0, 0.2, 3, 1)
     assert r0["ise_mean"] == pytest.approx(0.025) and r0["ise_std"] == pytest.approx(0.015)
-    assert "[1/3 diverged" in reproduce._cell(r0)
+    assert "[1/3 diverged" in _tables.cell(r0)
+
+
+def _paper_rows(variant="default"):
+    """Rows whose means are the paper's Table II, for every gain set, law and W."""
+    return [
+        {"variant": variant, "gains": g, "law": law, "wind_speed": w, "turbulence": 0.2,
+         "ise_mean": reproduce.PAPER_TABLE2[law][w], "ise_std": 0.0, "n_seeds": 16,
+         "n_diverged": 0, "diverged_at_median": None}
+        for g in reproduce.GAIN_SETS for law in (1, 2) for w in reproduce.SPEEDS
+    ]  # fmt: skip
+
+
+def test_claims_are_checked_one_function_each():
+    rows = _paper_rows()
+    steady = [
+        {"variant": "default", "gains": g, "law": law, "wind_speed": w,
+         "mean_planar_error_last_third": (0.01 + w / 10) if law == 1 else 0.01}
+        for g in reproduce.GAIN_SETS for law in (1, 2) for w in reproduce.SPEEDS
+    ]  # fmt: skip
+    facts = _claims.Facts(rows, steady)
+    entries = {claim: claim(facts) for claim in reproduce.CLAIMS}
+    for e in entries.values():
+        assert e is None or (tuple(e) == reproduce.CLAIM_KEYS and isinstance(e["reproduced"], bool))
+    # the paper's own numbers reproduce the paper's Table II and its claims on it
+    assert _claims.table2_law1(facts)["reproduced"] and _claims.table2_law2(facts)["reproduced"]
+    assert _claims.law1_tracks_without_wind(facts)["reproduced"]
+    assert _claims.law2_flies_with_paper_gains(facts)["reproduced"]
+    assert _claims.law1_error_grows_with_wind(facts)["reproduced"]
+    assert _claims.law2_cancels_steady_error(facts, "default", "tuned")["reproduced"]
+    assert _claims.printed_ii_tracks(facts) is None  # variant ii-paper-form not flown
+    assert _claims.law2_beats_law1(facts, "line-headwind", "tuned") is None
+    assert [e for e in entries.values() if e is not None] == reproduce.check_claims(rows, steady)
+    # a diverged row is counted: law 2 no longer flies every seed with the paper's gains
+    rows[len(reproduce.SPEEDS) + 3].update(n_diverged=1)
+    assert rows[len(reproduce.SPEEDS) + 3]["law"] == 2
+    assert not _claims.law2_flies_with_paper_gains(_claims.Facts(rows, steady))["reproduced"]
 
 
 def test_cli_errors_are_one_line():
     with pytest.raises(UsageError):
-        _parser().parse_args(["reproduce", "--bogus"])
-    args = _parser().parse_args(["reproduce", "--quick"])
-    assert isinstance(args, argparse.Namespace) and args.quick and args.out == "results"
+        build_parser().parse_args(["reproduce", "--bogus"])
+    args = build_parser().parse_args(["reproduce", "--quick"])
+    assert args.quick and args.out is None and args.x64
+    assert (
+        args.tuning_dir
+        == reproduce.DEFAULT_TUNING_DIR
+        == os.path.join("results", "tuning", "paper")
+    )
 
 
 def test_missing_tuning_outputs_and_job_is_a_clear_error(tmp_path):
-    with pytest.raises(ValueError, match="cannot read"):
+    with pytest.raises(ValueError, match="neither a file nor a bundled job"):
         reproduce.run(
             tmp_path / "out", quick=True, tuning_dir=str(tmp_path / "none"),
-            job_file=str(tmp_path / "missing.toml"),
+            job=str(tmp_path / "missing.toml"),
         )  # fmt: skip
+
+
+def test_run_needs_float64(tmp_path):
+    """A process with x64 off (no conftest there): a ValueError before any file is made."""
+    code = (
+        "import sys; from jaxquad import reproduce\n"
+        "try:\n    reproduce.run(sys.argv[1], quick=True)\n"
+        "except ValueError as e:\n    print(e)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    out = tmp_path / "never"
+    p = subprocess.run(
+        [sys.executable, "-c", code, str(out)], capture_output=True, text=True, env=env,
+        cwd=tmp_path, timeout=120,
+    )  # fmt: skip
+    assert p.stdout.strip() == reproduce.X64_ERROR, p.stderr
+    assert not out.exists()
+
+
+def test_quick_without_out_writes_into_a_new_temporary_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    a, b = _run.output_folder(None, True), _run.output_folder(None, True)
+    try:
+        assert a != b and os.path.isdir(a) and os.path.isdir(b)
+        for d in (a, b):
+            assert os.path.dirname(d) == tempfile.gettempdir()
+            assert os.path.basename(d).startswith(reproduce.QUICK_PREFIX)
+    finally:
+        os.rmdir(a)
+        os.rmdir(b)
+    assert _run.output_folder(None, False) == "results" and (tmp_path / "results").is_dir()
+
+
+def test_quick_refuses_a_full_reproductions_folder(tmp_path):
+    full, old_quick = tmp_path / "full", tmp_path / "quick"
+    for folder, flag in ((full, False), (old_quick, True)):
+        folder.mkdir()
+        (folder / "run.json").write_text(json.dumps({"quick": flag}))
+    with pytest.raises(ValueError, match="holds a full reproduction") as e:
+        reproduce.run(full, quick=True)
+    assert str(full) in str(e.value)
+    assert json.loads((full / "run.json").read_text()) == {"quick": False}
+    assert _run.output_folder(old_quick, True) == str(old_quick)  # a quick run's folder is fine
+    assert _run.output_folder(full, False) == str(full)  # the full run rewrites its own
+
+
+class _Say:
+    stream = None
+
+    def __init__(self):
+        self.said = []
+
+    def __call__(self, msg):
+        self.said.append(msg)
+
+
+@pytest.mark.parametrize(
+    ("quick", "present", "retune", "ran"),
+    [
+        (True, False, False, "smoke"),
+        (False, False, False, "paper"),
+        (False, True, False, None),
+        (False, True, True, "paper"),
+    ],
+)
+def test_missing_tuning_outputs_run_the_bundled_job(
+    tmp_path, monkeypatch, quick, present, retune, ran
+):
+    """Missing outputs: the bundled paper job (smoke under --quick) runs into OUT/tuning."""
+    from jaxquad import tuning
+
+    calls = []
+
+    def fake_run_job(job, out, resume=False, log=None):
+        calls.append((job.name, out, resume))
+        _tuning_dir(tmp_path / out)
+
+    monkeypatch.setattr(tuning, "run_job", fake_run_job)
+    monkeypatch.chdir(tmp_path)
+    given = _tuning_dir(tmp_path / "given") if present else tmp_path / "absent"
+    say = _Say()
+    folder = _tuned.ensure_tuned(str(given), None, retune, quick, "out", say)
+    if ran is None:
+        assert calls == [] and folder == str(given)
+    else:
+        assert calls == [(ran, os.path.join("out", "tuning", ran), False)]
+        assert folder == os.path.join("out", "tuning", ran)
+        assert any(f"bundled {ran!r} job" in m for m in say.said) == quick
+    assert _tuned.read_tuned(folder)["gains"] == TUNED

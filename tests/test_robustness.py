@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
-from jaxquad import cli, robustness
+from jaxquad import robustness
+from jaxquad.cli import main as cli_main
 
 AGGRESSIVE = {"lambda_v": 9.0, "alpha_v": 8.1, "mu_v": 5.9, "lam": 100.0, "k_v": 100.0, "k_q": 2.84}
 DELAY_CFG = jq.Config(duration=2.0, dt=0.005)
@@ -53,6 +54,7 @@ def test_delay_grid_steps_and_dt_check():
         robustness.delay_margin(_gains(), jq.Config(duration=0.3, dt=0.003), _delay_winds())
 
 
+@pytest.mark.slow
 def test_delay_margin_equals_brute_force():
     gains, winds = _gains(), _delay_winds()
     grid = robustness.delay_grid(DELAY_CFG.dt, MAX_DELAY)
@@ -168,7 +170,7 @@ def test_cli_json_structure(tmp_path, capsys):
         "robustness", "--json", "--x64", "--gains", _write_gains(tmp_path), "--law", "1",
         "--wind-speeds", "0", "--seeds", "0", "--duration", "2", "--dt", "0.005",
     ]  # fmt: skip
-    assert cli.main(args) == 0
+    assert cli_main(args) == 0
     report = json.loads(capsys.readouterr().out)
     assert isinstance(report, list) and len(report) == 1
     (entry,) = report
@@ -186,7 +188,7 @@ def test_cli_json_structure(tmp_path, capsys):
     lib = robustness.corners(_gains(), DELAY_CFG, _delay_winds())
     assert entry["nominal"]["ise_mean"] == pytest.approx(lib["nominal"]["ise_mean"], rel=1e-12)
     # the readable table says the same
-    assert cli.main([a for a in args if a != "--json"]) == 0
+    assert cli_main([a for a in args if a != "--json"]) == 0
     text = capsys.readouterr().out
     assert "law 1: delay margin 10 ms (first divergence at 15 ms: 1/1 flights)" in text
     assert "mass x0.8 drag x0.6" in text and "nominal" in text
@@ -195,17 +197,18 @@ def test_cli_json_structure(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
-        (["--gains", "/nonexistent/gains.json"], "--gains: cannot read"),
-        (["--law", "3"], "--law: accepted 1, 2 or both"),
-        (["--wind-speeds=0,-1"], "--wind-speeds: speeds must be finite and >= 0"),
-        (["--wind-speeds=-5"], "--wind-speeds: speeds must be finite and >= 0"),
+        (["--gains", "/nonexistent/gains.json"], "gains: cannot read"),
+        (["--law", "3"], "--law: invalid choice"),
+        (["--wind-speeds=0,-1"], "--wind-speeds: speeds must be >= 0"),
+        (["--wind-speeds=-5"], "--wind-speeds: speeds must be >= 0"),
+        (["--wind-speeds=0,nan"], "--wind-speeds: expected a comma-separated list"),
         (["--seeds", "x"], "--seeds"),
         (["--dt", "0.01"], "dt = 0.01 s does not divide"),
         (["--mass-scale", "1.2"], "leave them at 1"),
     ],
 )
 def test_cli_bad_input_one_line_exit_2(extra, needle, capsys):
-    assert cli.main(["robustness", "--duration", "1", *extra]) == 2
+    assert cli_main(["robustness", "--duration", "1", *extra]) == 2
     err = capsys.readouterr().err
     assert needle in err, err
     assert err.count("\n") == 1 and "Traceback" not in err

@@ -32,17 +32,24 @@ print(json.dumps({"devices": jax.device_count(), "sharded": batch_mesh() is not 
 """
 
 
-def _run(n_devices):
+def _start(n_devices):
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}")
-    out = subprocess.run(
-        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=300
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return subprocess.Popen(
+        [sys.executable, "-c", SCRIPT], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
 
 
+def _result(proc):
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err[-2000:]
+    return json.loads(out.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
 def test_two_devices_match_one():
-    one, two = _run(1), _run(2)
+    procs = _start(1), _start(2)  # the two processes run side by side
+    one, two = (_result(p) for p in procs)
     assert one["devices"] == 1 and not one["sharded"]
     assert two["devices"] == 2 and two["sharded"]
     assert two["shards"] == [[3], [3]]  # the 6-flight batch really is split 3 + 3

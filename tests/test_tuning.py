@@ -1,5 +1,7 @@
-"""Tuning: genome round trip, refinement, job validation, kill-and-resume."""
+"""Tuning: genome round trip, refinement, job validation and bundled jobs, the checkpoint
+(names, damage), the folder lock, the report, timings, kill-and-resume."""
 
+import io
 import json
 import os
 import signal
@@ -10,12 +12,18 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 import jaxquad as jq
 from jaxquad import tuning
+from jaxquad._ga import ga_init
+from jaxquad.cli import main
+from jaxquad.tuning import _checkpoint, _finish, _lock, _log, _objective
 
-SMOKE = os.path.join(os.path.dirname(__file__), "..", "tuning", "smoke.toml")
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+JOBS = os.path.join(ROOT, "tuning")
+SMOKE = os.path.join(JOBS, "smoke.toml")
 
 
 def test_genome_round_trip():
@@ -35,14 +43,13 @@ def test_genome_round_trip():
     np.testing.assert_allclose(batch.lam[1], float(g.lam) * np.exp(0.1), rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_refinement_lowers_objective_with_finite_gradients():
     job = tuning.load_job(SMOKE)
     single, _ = tuning.make_objective(job)
     x = tuning.gains_to_genome(jq.Gains.paper()._replace(lam=jnp.asarray(8.0)), job.tune)
     x = x.astype(jnp.result_type(float))
     vg = jax.jit(jax.value_and_grad(single))
-    import optax
-
     opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.05))
     state = opt.init(x)
     j0, g0 = vg(x)
@@ -54,6 +61,7 @@ def test_refinement_lowers_objective_with_finite_gradients():
     assert float(single(x)) < 0.95 * float(j0)
 
 
+@pytest.mark.slow
 def test_population_objective_matches_single():
     job = tuning.load_job(SMOKE)
     single, population = tuning.make_objective(job)
@@ -67,6 +75,9 @@ def _write(tmp_path, text, name="job.toml"):
     p = tmp_path / name
     p.write_text(text)
     return str(p)
+
+
+# --------------------------------------------------------------------------- job files
 
 
 @pytest.mark.parametrize(
@@ -83,19 +94,31 @@ def _write(tmp_path, text, name="job.toml"):
             "[wind]\ntrain_seeds = [0]\nheldout_seeds = [0]\n",
             r"^wind\.heldout_seeds: must not overlap",
         ),
+        ("[wind]\ntrain_seeds = '5-2'\n", r"^wind\.train_seeds: range 5-2 is descending"),
+        ("[wind]\ntrain_seeds = 'a-b'\n", r"^wind\.train_seeds: expected a list of integers or a"),
+        ("[wind]\nheldout_seeds = []\n", r"^wind\.heldout_seeds: expected a non-empty list"),
+        ("[wind]\ntrain_seeds = [-1]\n", r"^wind\.train_seeds\[\]: must be >= 0"),
         ("[bounds]\nlam = [10.0, 1.0]\n", r"^bounds\.lam: need 0 < low < high"),
         ("[bounds]\nlam = [0.0, 1.0]\n", r"^bounds\.lam\[0\]: must be > 0"),
         ("laws = 1\n[bounds]\nmu_v = [1.0, 2.0]\n", r"^bounds\.mu_v: not a tuned gain"),
+        ("[gains]\nkappa = 1.0\n", r"^gains\.kappa: unknown gain; accepted: lambda_v, "),
         ("[ga]\npopulation = 'many'\n", r"^ga\.population: expected an integer"),
         ("[ga]\nmutation_rate = 2.0\n", r"^ga\.mutation_rate: accepted range \[0, 1\]"),
+        ("[ga]\nn_elite = 64\n", r"^ga\.n_elite: accepted range \[0, population\)"),
         ("[refine]\nsteps = -1\n", r"^refine\.steps: must be >= 0"),
         ("tune = ['lambda_v', 'speed']\n", r"^tune: expected a non-empty list of gain names"),
+        ("x64 = 1\n", r"^x64: expected true or false"),
         ("laws = 1\n[ga\n", r"not valid TOML"),
     ],
 )
 def test_job_validation(tmp_path, text, match):
     with pytest.raises(tuning.JobError, match=match):
         tuning.load_job(_write(tmp_path, text))
+
+
+def test_seed_ranges_parse_like_lists(tmp_path):
+    job = tuning.load_job(_write(tmp_path, "[wind]\ntrain_seeds = '0-2, 7'\nheldout_seeds = '9'\n"))
+    assert job.train_seeds == (0, 1, 2, 7) and job.heldout_seeds == (9,)
 
 
 def test_job_validation_cli_one_line_exit_2(tmp_path):
@@ -110,18 +133,52 @@ def test_job_validation_cli_one_line_exit_2(tmp_path):
     assert "Traceback" not in out.stderr
 
 
-def test_every_repository_job_is_valid():
-    folder = os.path.dirname(SMOKE)
-    jobs = [tuning.load_job(os.path.join(folder, f)) for f in sorted(os.listdir(folder))]
-    names = {j.name for j in jobs}
-    assert {"smoke", "law1", "law2", "paper"} <= names
-    paper = next(j for j in jobs if j.name == "paper")
+def test_every_bundled_job_is_valid_and_is_the_repository_file():
+    names = tuning.bundled_jobs()
+    assert set(names) == {"flight", "law1", "law2", "paper", "smoke"}
+    for name in names:
+        bundled, file = tuning.find_job(name), tuning.load_job(os.path.join(JOBS, f"{name}.toml"))
+        assert bundled == file  # same fields and source hash: a checkpoint fits either
+    paper = tuning.find_job("paper")
     assert paper.laws == (1, 2) and len(paper.tune) == 6
     assert paper.mean_speeds == (0.0, 1.0, 5.0, 10.0) and len(paper.train_seeds) >= 2
 
 
-KILL_JOB = """
-name = "killme"
+def test_find_job_path_first_then_name_else_error_listing_names(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path, 'name = "mine"\n', "smoke")  # a file called smoke wins over the job
+    assert tuning.find_job("smoke").name == "mine"
+    assert tuning.find_job(SMOKE).name == "smoke"
+    with pytest.raises(tuning.JobError, match=r"^job: 'nosuch' is neither a file nor a bundled"):
+        tuning.find_job("nosuch")
+    with pytest.raises(tuning.JobError, match="bundled: flight, law1, law2, paper, smoke$"):
+        tuning.find_job("missing.toml")
+
+
+def test_unknown_job_cli_one_line_exit_2(tmp_path, capsys):
+    assert main(["tune", "nosuch", "--out", str(tmp_path / "o")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "nosuch" in lines[0] and "paper, smoke" in lines[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_tune_help_shows_defaults_and_bundled_names(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", "--help"])
+    assert exc.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "a TOML file or a bundled job name (flight, law1, law2, paper, smoke)" in text
+    assert "--out DIR output folder (default: results/tuning/<job name>)" in text
+    assert (
+        "--resume continue from the folder's checkpoint (starts afresh when there is none)" in text
+    )
+    assert "(default: None)" not in text
+
+
+# --------------------------------------------------------------------------- checkpoint
+
+TINY = """
+name = "tiny"
 laws = 1
 seed = 5
 [config]
@@ -133,11 +190,295 @@ train_seeds = [0, 1]
 heldout_seeds = [50]
 [ga]
 population = 12
-generations = 40
-checkpoint_every = 3
+generations = 2
+checkpoint_every = 1
 [refine]
-steps = 30
+steps = 2
 """
+
+
+def _job_and_folder(tmp_path, text=TINY):
+    """A job file and an existing output folder for it."""
+    (tmp_path / "out").mkdir()
+    return _write(tmp_path, text), tmp_path / "out"
+
+
+def _ga_state(job):
+    lower = jnp.log(jnp.asarray(job.lower, jnp.result_type(float)))
+    upper = jnp.log(jnp.asarray(job.upper, jnp.result_type(float)))
+    return ga_init(jax.random.PRNGKey(job.seed), lower, upper, job.ga)
+
+
+def _refine_state(x):
+    opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.1))
+    inf = jnp.asarray(jnp.inf, x.dtype)
+    return tuning.RefineState(x, opt.init(x), jnp.asarray(3, jnp.int32), x + 1.0, inf)
+
+
+def test_checkpoint_saves_every_leaf_under_its_name_and_restores_it(tmp_path):
+    job = tuning.load_job(_write(tmp_path, TINY))
+    state = _ga_state(job)
+    refine = _refine_state(state.best_x)
+    meta = {"source_hash": "h", "phase": "refine", "history": [], "refine": [{"step": 0}]}
+    _checkpoint.save_checkpoint(str(tmp_path), meta, state, refine)
+    with np.load(tmp_path / "checkpoint.npz") as z:
+        names = set(z.files)
+    assert {"meta", "ga.key", "ga.population", "ga.best_x", "ga.mutation_scale"} <= names
+    assert {"refine.params", "refine.step", "refine.best_params", "refine.best_objective"} <= names
+    assert {"refine.opt_state[1][0].mu", "refine.opt_state[1][0].nu"} <= names
+    meta2, arrays = _checkpoint.load_checkpoint(str(tmp_path))
+    assert meta2 == meta
+    back = _checkpoint.restore(str(tmp_path), arrays, "refine", _refine_state(state.best_x * 0))
+    for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(refine), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert int(back.step) == 3
+    assert _checkpoint.load_checkpoint(str(tmp_path / "none")) is None
+
+
+def _folder(path):
+    return {f: open(os.path.join(path, f), "rb").read() for f in sorted(os.listdir(path))}
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "garbage", "flipped byte", "no arrays"])
+def test_damaged_checkpoint_with_resume_one_line_exit_2_nothing_touched(tmp_path, capsys, damage):
+    job_file = _write(tmp_path, TINY)
+    out = tmp_path / "out"
+    job = tuning.load_job(job_file)
+    meta = {"source_hash": job.source_hash, "phase": "ga", "history": [], "refine": []}
+    _checkpoint.save_checkpoint(str(out), meta, _ga_state(job))
+    path = out / "checkpoint.npz"
+    good = path.read_bytes()
+    if damage == "no arrays":
+        np.savez(str(path), meta=np.asarray(json.dumps(meta)))
+    elif damage == "flipped byte":  # inside an array's data: its CRC no longer matches
+        data = bytearray(good)
+        data[len(data) // 2] ^= 0xFF
+        path.write_bytes(bytes(data))
+    else:
+        data = {"truncated": good[: len(good) // 2], "empty": b"", "garbage": b"\x00junk" * 99}
+        path.write_bytes(data[damage])
+    (out / "history.csv").write_text("generation\n")
+    before = _folder(out)
+    assert main(["tune", job_file, "--out", str(out), "--resume"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert str(path) in lines[0] and "damaged checkpoint" in lines[0]
+    assert "rerun without --resume" in lines[0]
+    assert _folder(out) == before  # nothing touched, the lock gone again
+
+
+def test_checkpoint_of_another_job_file_is_refused(tmp_path, capsys):
+    job_file = _write(tmp_path, TINY)
+    job = tuning.load_job(job_file)
+    meta = {"source_hash": "another", "phase": "ga", "history": [], "refine": []}
+    _checkpoint.save_checkpoint(str(tmp_path / "out"), meta, _ga_state(job))
+    assert main(["tune", job_file, "--out", str(tmp_path / "out"), "--resume"]) == 2
+    assert "belongs to a different job file" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- lock
+
+
+def test_busy_folder_one_line_naming_job_and_pid(tmp_path, capsys):
+    job_file, out = _job_and_folder(tmp_path)
+    lock = out / ".lock"
+    lock.write_text(json.dumps({"pid": os.getpid(), "job": "paper"}))  # a live pid
+    assert main(["tune", job_file, "--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "job 'paper'" in lines[0] and f"pid {os.getpid()}" in lines[0]
+    assert json.loads(lock.read_text())["job"] == "paper"  # the running job's lock stays
+
+
+def _dead_pid():
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_stale_lock_taken_over_with_a_note_and_removed_on_error(tmp_path, capsys):
+    job_file, out = _job_and_folder(tmp_path)
+    (out / ".lock").write_text(json.dumps({"pid": _dead_pid(), "job": "old"}))
+    (out / "checkpoint.npz").write_bytes(b"")  # damaged: the run stops after the lock
+    assert main(["tune", job_file, "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "taking over the stale lock of job 'old'" in err and "damaged checkpoint" in err
+    assert not (out / ".lock").exists()
+
+
+class _Interrupting:
+    def write(self, text):
+        raise KeyboardInterrupt
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return False
+
+
+def test_lock_holds_pid_and_job_and_goes_on_keyboard_interrupt(tmp_path):
+    out = str(tmp_path / "out")
+    with _lock.job_lock(out, "tiny", _log.Log()):
+        info = json.loads(open(os.path.join(out, ".lock")).read())
+        assert info == {"pid": os.getpid(), "job": "tiny"}
+    assert os.listdir(out) == []
+    job = tuning.load_job(_write(tmp_path, TINY))
+    with pytest.raises(KeyboardInterrupt):  # the first note ("starting afresh") interrupts
+        tuning.run_job(job, out, resume=True, log=_Interrupting())
+    assert os.listdir(out) == []
+
+
+def test_log_stream_is_stderr_at_call_time(monkeypatch):
+    log = _log.Log()
+    later = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", later)  # replaced after the Log was made
+    log.note("hello")
+    log.progress("job GA", 2, 4, "J 1")
+    assert later.getvalue() == "hello\njob GA [############------------] 2/4 J 1\n"
+
+
+# --------------------------------------------------------------------------- report
+
+
+def test_paper_objective_says_when_it_is_made_of_the_penalty(tmp_path):
+    job = tuning.load_job(_write(tmp_path, TINY))
+    got = _objective.paper_objective(job, lambda g: 5000.5, lambda p: (None, 0.5))
+    assert got["objective_paper"] == 5000.5 and got["objective_paper_diverged"] == 0.5
+    assert "diverge on 50% of the training flights" in got["objective_paper_note"]
+    assert "config.penalty = 10000 m^2 (not a measured error)" in got["objective_paper_note"]
+    assert got["objective_paper_note"].endswith("so 5000 of this J = 5000.5 is penalty")
+    clean = _objective.paper_objective(job, lambda g: 0.01, lambda p: (None, 0.0))
+    assert clean["objective_paper_note"] is None and clean["objective_paper"] == 0.01
+    other = tuning.load_job(_write(tmp_path, TINY + "[gains]\nmu_v = 2.0\n", "other.toml"))
+    assert _objective.paper_objective(other, None, None)["objective_paper"] is None
+
+
+def _row(law, w, mean, div, n=2):
+    return {"law": law, "wind_speed": w, "ise_mean": mean, "n_seeds": n, "n_diverged": div}
+
+
+def test_report_names_gains_symbols_heldout_table_and_penalty(tmp_path):
+    gains = {"lambda_v": 9.0, "alpha_v": 5.0, "mu_v": 0.5, "lam": 100.0, "k_v": 99.5, "k_q": 2.84}
+    heldout = {
+        "seeds": [1000, 1001], "turbulence": 0.2, "paper_gains": jq.Gains.paper().to_dict(),
+        "tuned": [_row(1, 0.0, 0.0125, 0), _row(2, 10.0, 0.5, 1)],
+        "paper": [_row(1, 0.0, 0.02, 0), _row(2, 10.0, None, 2)],
+    }  # fmt: skip
+    summary = {
+        "tuned_fields": ["lambda_v", "lam", "k_v", "k_q"], "objective_ga": 0.3,
+        "objective_refined": 0.25, "kept": "refined", "objective_paper": 500.0,
+        "objective_paper_note": "mostly penalty", "penalty": 1e4,
+    }  # fmt: skip
+    for name, data in (("best_gains", gains), ("heldout", heldout), ("summary", summary)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(data))
+    lines = tuning.report(str(tmp_path)).splitlines()
+    row = {line.split()[0]: line.split() for line in lines if line.startswith("  ")}
+    assert row["lam"][:3] == ["lam", "lambda", "100"] and "tuned)" in row["lam"]
+    assert row["k_v"][:3] == ["k_v", "kV", "99.5"] and row["k_q"][:3] == ["k_q", "kQ", "2.84"]
+    assert row["alpha_v"][-1] == "fixed)"
+    table = [line.split() for line in lines if line.startswith("    ")]
+    assert table == [
+        ["1", "0", "0.0125", "0/2", "0.02", "0/2"],
+        ["2", "10", "0.5", "1/2", "-", "2/2"],
+    ]
+    text = "\n".join(lines)
+    assert "gust seeds 1000-1001" in text and "paper's gains 500 (mostly penalty)" in text
+    assert "divergence penalty config.penalty = 10000 m^2, not a measured error" in lines[-1]
+
+
+def test_convergence_plot_skipped_with_a_note_without_matplotlib(tmp_path, monkeypatch):
+    from jaxquad import plots
+
+    def missing():
+        raise ImportError("no matplotlib")
+
+    monkeypatch.setattr(plots, "pyplot", missing)
+    notes = []
+    log = _log.Log()
+    monkeypatch.setattr(log, "note", notes.append)
+    ctx = type("Ctx", (), {"log": log, "out": str(tmp_path), "job": None})()
+    _finish._convergence_plot(ctx, {"history": [], "refine": []}, {"objective_paper": None})
+    assert notes == [
+        "convergence.png skipped: matplotlib not installed (pip install 'jaxquad[plot]')"
+    ]
+    assert not (tmp_path / "convergence.png").exists()
+
+
+# --------------------------------------------------------------------------- whole runs
+
+
+@pytest.mark.slow
+def test_tune_prints_report_writes_timings_apart_and_reruns_identically(tmp_path, capsys):
+    job_file, out = _job_and_folder(tmp_path)
+    (out / ".history.csv.tmp-x1y2").write_text("half a file")  # left by a killed write
+    assert main(["tune", job_file, "--out", str(out), "--resume"]) == 0
+    cap = capsys.readouterr()
+    assert f"--resume: no checkpoint in {out}; starting tiny afresh" in cap.err
+    assert "removed .history.csv.tmp-x1y2" in cap.err
+    assert not (out / ".history.csv.tmp-x1y2").exists() and not (out / ".lock").exists()
+    assert "lam      lambda" in cap.out and "k_q      kQ" in cap.out
+    assert "held-out winds" in cap.out and "config.penalty = 10000 m^2" in cap.out
+    assert "tiny: J ga" in cap.out.splitlines()[-1]
+    history = (out / "history.csv").read_text().splitlines()
+    refine = (out / "refine.csv").read_text().splitlines()
+    assert history[0] == "generation,best,median,worst_finite,frac_diverged,best_so_far"
+    assert refine[0] == "step,objective,grad_norm" and len(history) == 3 and len(refine) == 3
+    summary = json.loads((out / "summary.json").read_text())
+    assert not [k for k in summary if "second" in k] and summary["penalty"] == 1e4
+    assert summary["objective_paper_note"] is None and summary["objective_paper_diverged"] == 0
+    timings = json.loads((out / "timings.json").read_text())
+    assert len(timings["seconds_per_generation"]) == 2 and timings["seconds_this_run"] > 0
+    assert len(timings["seconds_per_refine_step"]) == 2
+    first = _folder(out)
+    assert main(["tune", job_file, "--out", str(out)]) == 0  # a rerun from scratch
+    again = _folder(out)
+    changed = {f for f in first if first[f] != again[f]}
+    assert changed <= {"timings.json", "checkpoint.npz"}  # both git-ignored
+    assert "timings.json" in changed
+
+
+@pytest.mark.slow
+def test_cli_turns_on_x64_for_a_job_that_asks(tmp_path):
+    job_file, out = _job_and_folder(tmp_path, "x64 = true\n" + TINY)
+    (out / "checkpoint.npz").write_bytes(b"")
+    # float32 unless the command enables x64: then run_job would refuse the job first
+    env = dict(os.environ, JAX_ENABLE_X64="0")
+    res = subprocess.run(
+        [sys.executable, "-m", "jaxquad.cli", "tune", job_file, "--out", str(out), "--resume"],
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
+    assert res.returncode == 2 and "damaged checkpoint" in res.stderr, res.stderr
+    with pytest.raises(tuning.JobError, match="^x64: the job asks for float64"):
+        with jax.enable_x64(False):
+            tuning.run_job(tuning.load_job(job_file), str(tmp_path / "lib"))
+
+
+@pytest.mark.slow
+def test_bundled_jobs_found_after_pip_install_anywhere(tmp_path):
+    target = tmp_path / "site"
+    pip = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target)]
+    res = subprocess.run([*pip, os.path.abspath(ROOT)], capture_output=True, text=True,
+                         timeout=300, cwd=tmp_path)  # fmt: skip
+    if res.returncode != 0:
+        pytest.skip(f"pip install failed here (no build backend?): {res.stderr[-300:]}")
+    code = (
+        "import jaxquad, jaxquad.tuning as t; j = t.find_job('smoke'); "
+        "print(jaxquad.__file__); print(','.join(t.bundled_jobs())); print(j.name, j.generations)"
+    )
+    env = dict(os.environ, PYTHONPATH=str(target))
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path, env=env)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    where, names, smoke = res.stdout.strip().splitlines()
+    assert where.startswith(str(target)) and names == "flight,law1,law2,paper,smoke"
+    assert smoke == "smoke 6"
+
+
+# --------------------------------------------------------------------------- kill + resume
+
+KILL_JOB = TINY.replace('"tiny"', '"killme"').replace("generations = 2", "generations = 40")
+KILL_JOB = KILL_JOB.replace("checkpoint_every = 1", "checkpoint_every = 3")
+KILL_JOB = KILL_JOB.replace("steps = 2", "steps = 30")
 
 
 def _tune(job, out, resume=False):
@@ -173,11 +514,7 @@ def _phase(out):
         return None
 
 
-def _strip_seconds(path):
-    rows = open(path).read().strip().splitlines()
-    return [",".join(r.split(",")[:-1]) for r in rows]  # seconds is the last column
-
-
+@pytest.mark.slow
 def test_kill_and_resume_is_bitwise_identical(tmp_path):
     job = _write(tmp_path, KILL_JOB)
     ref_out, out = str(tmp_path / "ref"), str(tmp_path / "killed")
@@ -189,19 +526,17 @@ def test_kill_and_resume_is_bitwise_identical(tmp_path):
     p2 = _tune(job, out, resume=True)  # killed in the refinement phase
     killed_rf = _kill_when(p2, lambda: (m := _phase(out)) is not None and len(m["refine"]) > 0)
     assert killed_ga and killed_rf, "the job finished before it could be killed"
+    assert os.path.exists(os.path.join(out, ".lock"))  # a killed job leaves its lock
     p3 = _tune(job, out, resume=True)
     assert p3.wait(timeout=300) == 0, p3.stderr.read()
-    assert "resuming killme at phase refine" in p3.stderr.read()
+    err = p3.stderr.read()
+    assert "resuming killme at phase refine" in err and "taking over the stale lock" in err
 
-    for name in ("best_gains.json", "heldout.json"):
+    for name in ("best_gains.json", "heldout.json", "summary.json", "history.csv", "refine.csv"):
         assert (
             open(os.path.join(out, name), "rb").read()
             == open(os.path.join(ref_out, name), "rb").read()
-        )
-    for name in ("history.csv", "refine.csv"):
-        assert _strip_seconds(os.path.join(out, name)) == _strip_seconds(
-            os.path.join(ref_out, name)
-        )
-    assert len(_strip_seconds(os.path.join(out, "history.csv"))) == 41
-    # no temporary files left behind
-    assert not [f for f in os.listdir(out) if ".tmp" in f]
+        ), name
+    assert len(open(os.path.join(out, "history.csv")).read().splitlines()) == 41
+    # no temporary files or lock left behind
+    assert not [f for f in os.listdir(out) if ".tmp" in f or f == ".lock"]

@@ -26,6 +26,7 @@ def atomic_write(path, data: str | bytes) -> None:
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}{TMP_TAG}", dir=folder)
     try:
+        os.chmod(tmp, _mode_of(path))
         with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w") as fh:
             fh.write(data)
             fh.flush()
@@ -35,6 +36,32 @@ def atomic_write(path, data: str | bytes) -> None:
         with contextlib.suppress(OSError):
             os.remove(tmp)
         raise
+
+
+def _mode_of(path) -> int:
+    """The existing file's permissions, else what open() would give (0o666 less the umask)."""
+    try:
+        return os.stat(path).st_mode & 0o777
+    except FileNotFoundError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'0-15' or '0,3,7' (ranges inclusive, ascending) -> non-negative ints; ValueError
+    (without a field name: the caller adds its own) on anything else."""
+    out = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            a, b = (int(lo), int(hi)) if sep else (int(part), int(part))
+        except ValueError:
+            raise ValueError(f"expected e.g. 0-15 or 0,1,2, got {text!r}") from None
+        if b < a:
+            raise ValueError(f"range {part.strip()} is descending; write {b}-{a}")
+        out += range(a, b + 1)
+    return out
 
 
 def remove_orphans(folder) -> list[str]:
@@ -82,7 +109,9 @@ def csv_text(rows, columns) -> str:
     """Rows (dicts) as CSV text; floats written with ``repr`` so they read back exactly."""
     lines = [",".join(columns)]
     for r in rows:
-        lines.append(",".join(repr(r[c]) if isinstance(r[c], float) else str(r[c]) for c in columns))
+        lines.append(
+            ",".join(repr(r[c]) if isinstance(r[c], float) else str(r[c]) for c in columns)
+        )
     return "\n".join(lines) + "\n"
 
 

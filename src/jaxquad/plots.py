@@ -1,6 +1,14 @@
-"""Figures (matplotlib, the optional ``plot`` extra). Every figure is titled, with units."""
+"""Figures (matplotlib, the optional ``plot`` extra): the one module that imports it.
+
+Every figure is titled, with units, and written atomically (:func:`save`). Flights:
+:func:`flight_figure`, :func:`errors_figure`, :func:`paths_figure`; curves:
+:func:`line_figure`, :func:`panels_figure` (:class:`Panel` axes, optional 3-D paths); a
+tuning job's :func:`convergence_figure`; :func:`add_caption` under any of them.
+"""
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -70,37 +78,74 @@ def flight_figure(flights, title, path):
     save(fig, path)
 
 
-def errors_figure(flights, title, path):
+def errors_figure(flights, title, path, caption=None):
+    """Tracking errors x, y, z [m] and heading [rad] of (label, Trajectory) pairs vs time."""
     plt = pyplot()
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 8.5), sharex=True)
     errors(list(axes), flights)
     fig.suptitle(title)
-    save(fig, path)
+    _finish(fig, path, caption)
 
 
-def paths_figure(flights, title, path):
+def paths_figure(flights, title, path, caption=None):
+    """The 3-D reference and flown paths of (label, Trajectory) pairs."""
     plt = pyplot()
-    fig = plt.figure(figsize=(7, 6))
+    fig = plt.figure(figsize=(8, 7))
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     paths_3d(ax, flights)
     ax.set_title(title)
-    save(fig, path)
+    _finish(fig, path, caption)
 
 
-def line_figure(series, xlabel, ylabel, title, path, logy=False):
-    """series: list of (label, x, y, style)."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for label, x, y, style in series:
-        ax.plot(x, y, style, label=label)
-    if logy:
+class Panel(NamedTuple):
+    """One 2-D axes of :func:`panels_figure`. ``series``: (label, x, y, style) tuples, a
+    fifth item (lower, upper) draws error bars; a label None stays out of the legend."""
+
+    title: str
+    series: list
+    xlabel: str
+    ylabel: str
+    logy: bool = False
+    legend_columns: int = 1
+
+
+def draw_panel(ax, panel: Panel) -> None:
+    for label, x, y, style, *bars in panel.series:
+        if bars:
+            ax.errorbar(x, y, yerr=bars[0], fmt=style, capsize=3, label=label)
+        else:
+            ax.plot(x, y, style, label=label)
+    if panel.logy:
         ax.set_yscale("log")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    save(fig, path)
+    ax.set_xlabel(panel.xlabel)
+    ax.set_ylabel(panel.ylabel)
+    ax.set_title(panel.title)
+    ax.grid(alpha=0.3, which="both" if panel.logy else "major")
+    size = 8 if len(panel.series) <= 4 else 7
+    ax.legend(fontsize=size, ncol=panel.legend_columns)
+
+
+def panels_figure(panels, title, path, caption=None, paths=None, size=None):
+    """:class:`Panel` axes side by side, then, with ``paths`` = (title, flights), a 3-D
+    axes of flown paths (:func:`paths_3d`); ``title`` over all (None: none)."""
+    plt = pyplot()
+    n = len(panels) + (paths is not None)
+    fig = plt.figure(figsize=size or (6.5 * n, 5.5))
+    for i, panel in enumerate(panels):
+        draw_panel(fig.add_subplot(1, n, i + 1), panel)
+    if paths is not None:
+        ax = fig.add_subplot(1, n, n, projection="3d")
+        paths_3d(ax, paths[1])
+        ax.set_title(paths[0])
+    if title:
+        fig.suptitle(title)
+    _finish(fig, path, caption)
+
+
+def line_figure(series, xlabel, ylabel, title, path, logy=False, caption=None):
+    """One axes of (label, x, y, style) series."""
+    panel = Panel(title, series, xlabel, ylabel, logy)
+    panels_figure([panel], None, path, caption, size=(7, 4.5))
 
 
 def convergence_figure(history, refine, path, title, ylabel, reference=None, caption=None):
@@ -124,11 +169,15 @@ def convergence_figure(history, refine, path, title, ylabel, reference=None, cap
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    if caption:
-        add_caption(fig, caption)
-    save(fig, path)
+    _finish(fig, path, caption)
 
 
 def add_caption(fig, text):
     """A wrapped caption under the axes."""
     fig.text(0.01, -0.01, text, wrap=True, ha="left", va="top", fontsize=8)
+
+
+def _finish(fig, path, caption):
+    if caption:
+        add_caption(fig, caption)
+    save(fig, path)

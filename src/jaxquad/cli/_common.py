@@ -16,11 +16,20 @@ class UsageError(Exception):
     """A user error: reported as one line on stderr, exit status 2."""
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a flag's default in --help, unless it has none (None, or an off switch)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with defaults shown in --help and errors as :class:`UsageError`."""
 
     def __init__(self, *args, **kwargs):
-        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        kwargs.setdefault("formatter_class", _HelpFormatter)
         super().__init__(*args, **kwargs)
 
     def error(self, message):  # one line, exit 2
@@ -112,24 +121,23 @@ def parse_list(text: str, flag: str, kind=float) -> list:
         values = [kind(v) for v in items]
     except ValueError:
         values = None
-    if values is None or "" in items or any(isinstance(v, float) and not math.isfinite(v) for v in values):
+    if (
+        values is None
+        or "" in items
+        or any(isinstance(v, float) and not math.isfinite(v) for v in values)
+    ):
         raise UsageError(f"--{flag}: expected a comma-separated list of numbers, got {text!r}")
     return values
 
 
 def parse_seeds(text: str, flag: str = "seeds") -> list[int]:
     """'0-15' or '0,3,7' (ranges inclusive, ascending) -> list of non-negative ints."""
-    out = []
-    for part in text.split(","):
-        lo, sep, hi = part.strip().partition("-")
-        try:
-            a, b = (int(lo), int(hi)) if sep else (int(part), int(part))
-        except ValueError:
-            raise UsageError(f"--{flag}: expected e.g. 0-15 or 0,1,2, got {text!r}") from None
-        if b < a:
-            raise UsageError(f"--{flag}: range {part.strip()} is descending; write {b}-{a}")
-        out += range(a, b + 1)
-    return out
+    from jaxquad._io import parse_seeds
+
+    try:
+        return parse_seeds(text)
+    except ValueError as e:
+        raise UsageError(f"--{flag}: {e}") from None
 
 
 def check_seed(seed: int, flag: str = "seed") -> int:

@@ -27,5 +27,7 @@ def run(args) -> None:
     seeds = parse_seeds(args.seeds)
     cfg = config_from(args)
     gains = load_gains(args.gains, args.gain)
-    rows = evaluate_table(gains, cfg, LAWS[args.law], speeds, seeds, args.turbulence, args.wind_direction)
+    rows = evaluate_table(
+        gains, cfg, LAWS[args.law], speeds, seeds, args.turbulence, args.wind_direction
+    )
     print(json.dumps(rows) if args.json else format_rows(rows))

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 from jaxquad.cli._common import require_matplotlib
+from jaxquad.reproduce import DEFAULT_FLIGHT_TUNING_DIR, DEFAULT_TUNING_DIR
+
+_DEFAULTS = {"tuning_dir": DEFAULT_TUNING_DIR, "flight_tuning_dir": DEFAULT_FLIGHT_TUNING_DIR}
 
 
 def register(sub) -> None:
@@ -10,14 +13,28 @@ def register(sub) -> None:
         "reproduce",
         help="regenerate Table II and Figs. 7-11 into results/",
         description="Regenerate the paper's Table II (all model variants) and Figs. 7-11 "
-        "from the committed tuning outputs (running the paper job only if they are missing).",
+        "from the tuning outputs (running the tuning job first only if they are missing).",
     )
-    r.add_argument("--out", default="results", help="output folder")
+    r.add_argument(
+        "--out", metavar="DIR",
+        help="output folder (default: results; under --quick a new temporary folder, and "
+        "never a folder that holds a full reproduction)",
+    )  # fmt: skip
     r.add_argument("--quick", action="store_true", help="2 seeds, 15 s flights: a smoke check")
     r.add_argument("--retune", action="store_true", help="rerun the tuning job first")
-    r.add_argument("--tuning-dir", default=None, help="tuning job outputs")
-    r.add_argument("--job", default=None, help="tuning job file")
-    r.add_argument("--flight-tuning-dir", default=None, help="flight tuning job outputs")
+    r.add_argument(
+        "--tuning-dir", default=DEFAULT_TUNING_DIR, metavar="DIR",
+        help="the tuning job's outputs (best_gains.json, history.csv, ...)",
+    )  # fmt: skip
+    r.add_argument(
+        "--job", metavar="NAME_OR_FILE",
+        help="the tuning job run where its outputs are missing or with --retune, into "
+        "OUT/tuning/<name> (default: paper; under --quick: smoke)",
+    )  # fmt: skip
+    r.add_argument(
+        "--flight-tuning-dir", default=DEFAULT_FLIGHT_TUNING_DIR, metavar="DIR",
+        help="the flight tuning job's outputs (the flight-tuned rows are skipped without)",
+    )  # fmt: skip
     r.set_defaults(func=run, x64=True)  # the reproduction computes in float64
 
 
@@ -25,13 +42,16 @@ def run(args) -> None:
     from jaxquad import reproduce
 
     require_matplotlib("reproduce")
-    argv = ["jaxquad reproduce", f"--out {args.out}"]
+    argv = ["jaxquad reproduce"] + [f"--out {args.out}"] * (args.out is not None)
     argv += ["--quick"] * args.quick + ["--retune"] * args.retune
     for flag in ("tuning_dir", "job", "flight_tuning_dir"):
-        if getattr(args, flag):
-            argv.append(f"--{flag.replace('_', '-')} {getattr(args, flag)}")
+        value = getattr(args, flag)
+        if value is not None and value != _DEFAULTS.get(flag):
+            argv.append(f"--{flag.replace('_', '-')} {value}")
     meta = reproduce.run(
         args.out, quick=args.quick, retune=args.retune, tuning_dir=args.tuning_dir,
-        job_file=args.job, command=" ".join(argv), flight_tuning_dir=args.flight_tuning_dir,
+        job=args.job, command=" ".join(argv), flight_tuning_dir=args.flight_tuning_dir,
     )  # fmt: skip
-    print(f"reproduce: {len(meta['outputs'])} outputs in {args.out}; {meta['wall_seconds']:.1f} s")
+    print(
+        f"reproduce: {len(meta['outputs'])} outputs in {meta['out']}; {meta['wall_seconds']:.1f} s"
+    )

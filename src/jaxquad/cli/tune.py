@@ -1,4 +1,5 @@
-"""``jaxquad tune``: run a tuning job (GA, then optax refinement through the simulator)."""
+"""``jaxquad tune``: run a tuning job (GA, then optax refinement through the simulator),
+then print the tuned gains and the held-out table."""
 
 from __future__ import annotations
 
@@ -7,10 +8,22 @@ import time
 
 
 def register(sub) -> None:
-    t = sub.add_parser("tune", help="run a tuning job (GA + optax refinement)")
-    t.add_argument("job", help="TOML job file, e.g. tuning/paper.toml")
-    t.add_argument("--out", help="output folder (default results/tuning/<job name>/)")
-    t.add_argument("--resume", action="store_true", help="continue from the folder's checkpoint")
+    from jaxquad.tuning import bundled_jobs
+
+    t = sub.add_parser(
+        "tune", help="run a tuning job (GA + optax refinement)",
+        description="Run a tuning job: a GA over the training winds, Adam refinement through "
+        "the differentiable rollout, held-out evaluation against the paper's gains. Progress "
+        "and notes go to stderr; the tuned gains and the held-out table to stdout.",
+    )  # fmt: skip
+    t.add_argument("job", help=f"a TOML file or a bundled job name ({', '.join(bundled_jobs())})")
+    t.add_argument(
+        "--out", metavar="DIR", help="output folder (default: results/tuning/<job name>)",
+    )  # fmt: skip
+    t.add_argument(
+        "--resume", action="store_true",
+        help="continue from the folder's checkpoint (starts afresh when there is none)",
+    )  # fmt: skip
     t.set_defaults(func=run)
 
 
@@ -19,12 +32,13 @@ def run(args) -> None:
 
     from jaxquad import tuning
 
-    job = tuning.load_job(args.job)
+    job = tuning.find_job(args.job)
     if job.x64:  # the command, not the library, switches x64 on
         jax.config.update("jax_enable_x64", True)
     out = args.out or os.path.join("results", "tuning", job.name)
     t0 = time.perf_counter()
     summary = tuning.run_job(job, out, resume=args.resume)
+    print(tuning.report(out))
     print(
         f"{job.name}: J ga {summary['objective_ga']:.6g}, "
         f"refined {summary['objective_refined']:.6g}, kept {summary['kept']}; "

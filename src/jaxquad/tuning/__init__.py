@@ -1,0 +1,64 @@
+"""Batch gain tuning (paper section V; docs/model.md §9 and §19), as resumable jobs.
+
+A *job* is a TOML file (``tuning/*.toml``, installed as the package data ``jaxquad.jobs``:
+``find_job("paper")`` or a path). It names the laws, the gains to tune and their bounds,
+the scenario and ``[config]`` fields, the training and held-out winds (mean speeds x gust
+seeds), optional ``[objective]`` weights and ``[randomize]`` plant ranges, and the GA and
+refinement settings. Its objective J(gains) is the mean flight cost (ISE, eq. 42, plus the
+optional terms; a diverged flight costs the divergence penalty ``config.penalty``) over
+the training batch and the laws. The genome is the log of the tuned gains; every
+individual flies the same gusts and plants (common random numbers).
+
+A run goes through phases ga -> refine -> heldout -> done: a genetic algorithm
+(``jaxquad._ga``), then Adam (optax) through the differentiable rollout, then held-out
+evaluation of the kept gains against the paper's. It checkpoints atomically, so
+``run_job(..., resume=True)`` after a kill gives bitwise the results of an uninterrupted
+run, and it locks its folder (``<out>/.lock``) while it runs.
+
+Outputs in the job folder: best_gains.json, heldout.json, summary.json, history.csv,
+refine.csv, convergence.png (with matplotlib), timings.json (seconds, not committed) and
+checkpoint.npz; :func:`report` formats the first three for a reader.
+
+Modules: ``_job`` (schema, :class:`Job`), ``_genome``, ``_objective``, ``_checkpoint``,
+``_lock``, ``_log``, ``_run`` (phases), ``_finish`` (held-out, files, plot), ``_report``.
+"""
+
+from jaxquad.tuning._checkpoint import RefineState
+from jaxquad.tuning._genome import LAW_GAINS, gains_to_genome, genome_to_gains
+from jaxquad.tuning._job import (
+    DEFAULT_BOUNDS,
+    Job,
+    JobError,
+    bundled_jobs,
+    find_job,
+    load_job,
+    parse_job,
+)
+from jaxquad.tuning._objective import (
+    flight_cost,
+    make_objective,
+    objective_settings,
+    plant_draws,
+)
+from jaxquad.tuning._report import report
+from jaxquad.tuning._run import run_job
+
+__all__ = [
+    "DEFAULT_BOUNDS",
+    "LAW_GAINS",
+    "Job",
+    "JobError",
+    "RefineState",
+    "bundled_jobs",
+    "find_job",
+    "flight_cost",
+    "gains_to_genome",
+    "genome_to_gains",
+    "load_job",
+    "make_objective",
+    "objective_settings",
+    "parse_job",
+    "plant_draws",
+    "report",
+    "run_job",
+]

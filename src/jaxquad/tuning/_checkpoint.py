@@ -1,0 +1,101 @@
+"""The job's checkpoint, ``<out>/checkpoint.npz``: where a killed job resumes from.
+
+One ``.npz`` holds ``meta`` (JSON: the job's source hash, its phase, the history and
+refinement rows so far, their timings) and every array of the GA state and, during the
+refinement, of :class:`RefineState`, each under its field path (``ga.best_x``,
+``refine.opt_state[1][0].mu``, ...). It is written through :func:`jaxquad._io.atomic_write`,
+so a reader sees the old checkpoint or the new one. A checkpoint that cannot be read back
+whole is a :class:`JobError` naming the file.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxquad._io import atomic_write
+from jaxquad.tuning._job import JobError
+
+FILE = "checkpoint.npz"
+META_KEYS = ("source_hash", "phase", "history", "refine")
+
+
+class RefineState(NamedTuple):
+    """The gradient refinement's carry (a pytree): the iterate, Adam's state, the steps
+    taken and the best iterate seen with its objective."""
+
+    params: jax.Array  # (D,) log-gains
+    opt_state: Any  # optax state of clip_by_global_norm + adam
+    step: jax.Array  # () int32, steps taken
+    best_params: jax.Array  # (D,) the iterate with the lowest objective so far
+    best_objective: jax.Array  # () its objective (+inf before the first step)
+
+
+def checkpoint_path(out) -> str:
+    return os.path.join(out, FILE)
+
+
+def damaged(out, why) -> JobError:
+    return JobError(
+        f"{checkpoint_path(out)}: damaged checkpoint ({why}); rerun without --resume "
+        "to start the job afresh"
+    )
+
+
+def named_arrays(prefix: str, tree) -> dict:
+    """{prefix + field path: array} for every leaf of ``tree``."""
+    leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
+    return {prefix + jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
+
+
+def restore(out, arrays: dict, prefix: str, template):
+    """The pytree shaped like ``template`` whose leaves are ``arrays[prefix + path]``."""
+    paths, tree = jax.tree_util.tree_flatten_with_path(template)
+    leaves = []
+    for path, like in paths:
+        name = prefix + jax.tree_util.keystr(path)
+        if name not in arrays:
+            raise damaged(out, f"no array {name}")
+        value = arrays[name]
+        if value.shape != np.shape(like) or value.dtype != np.asarray(like).dtype:
+            raise damaged(out, f"{name} is {value.dtype}{list(value.shape)}, expected "
+                          f"{np.asarray(like).dtype}{list(np.shape(like))}")  # fmt: skip
+        leaves.append(jnp.asarray(value))
+    return jax.tree_util.tree_unflatten(tree, leaves)
+
+
+def save_checkpoint(out, meta: dict, ga_state, refine: RefineState | None = None) -> None:
+    """Write meta, the GA state and (if given) the refinement state, atomically."""
+    arrays = named_arrays("ga", ga_state)
+    if refine is not None:
+        arrays.update(named_arrays("refine", refine))
+    buf = io.BytesIO()
+    np.savez(buf, meta=np.asarray(json.dumps(meta)), **arrays)
+    atomic_write(checkpoint_path(out), buf.getvalue())
+
+
+def load_checkpoint(out) -> tuple[dict, dict] | None:
+    """(meta, arrays) of ``out``'s checkpoint; None when there is none. A file that is
+    truncated, empty or not a checkpoint raises :func:`damaged`."""
+    path = checkpoint_path(out)
+    if not os.path.exists(path):
+        return None
+    if not zipfile.is_zipfile(path):  # empty, cut before its directory, or not one at all
+        raise damaged(out, "empty file" if os.path.getsize(path) == 0 else "not an .npz archive")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        meta = json.loads(str(arrays.pop("meta")))
+    except Exception as e:  # zip, npy, JSON and key errors alike: the file is not whole
+        why = " ".join(str(e).split())  # one line
+        raise damaged(out, f"{type(e).__name__}: {why}" if why else type(e).__name__) from None
+    if not isinstance(meta, dict) or any(k not in meta for k in META_KEYS):
+        raise damaged(out, f"its meta lacks one of {', '.join(META_KEYS)}")
+    return meta, arrays

@@ -1,0 +1,161 @@
+"""The finish phase: choose the gains, evaluate them on held-out winds, write the outputs.
+
+The GA's best is kept unless the refinement found a lower objective. Held-out evaluation
+flies the tuned and the paper's gains on the nominal plant over the held-out gust seeds
+(``jaxquad._summary.evaluate_table``). Outputs in the job folder:
+
+    best_gains.json   the tuned gains (all six, a gains file for ``--gains``)
+    heldout.json      per law and mean wind speed: tuned vs paper gains
+    summary.json      objectives (GA, refined, kept, the paper's gains), settings
+    history.csv       one row per GA generation; refine.csv one per Adam step
+    timings.json      seconds per generation / step and of the run (not committed)
+    convergence.png   history and refinement (with matplotlib)
+
+Every file but timings.json depends only on the job, so a rerun reproduces it exactly.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+import jaxquad as jq
+from jaxquad._io import finite_or_none, machine_info, write_csv, write_json
+from jaxquad._summary import evaluate_table
+from jaxquad.tuning._genome import genome_to_gains
+from jaxquad.tuning._objective import objective_settings, paper_objective, replicated
+
+HISTORY_COLUMNS = ("generation", "best", "median", "worst_finite", "frac_diverged", "best_so_far")
+REFINE_COLUMNS = ("step", "objective", "grad_norm")
+
+
+def write_history(out, meta) -> None:
+    write_csv(os.path.join(out, "history.csv"), meta["history"], HISTORY_COLUMNS)
+
+
+def write_refine(out, meta) -> None:
+    write_csv(os.path.join(out, "refine.csv"), meta["refine"], REFINE_COLUMNS)
+
+
+def _choose(ctx, meta, state):
+    """(J of the GA's best, the refinement's best, whether it is kept, the final genome)."""
+    ga_best_x = replicated(jnp.asarray(state.best_x, ctx.dtype))
+    j_ga = float(ctx.single(ga_best_x))
+    refined = meta.get("refine_best", {"objective": math.inf, "genome": None})
+    keep = refined["genome"] is not None and refined["objective"] < j_ga
+    x_final = jnp.asarray(refined["genome"], ctx.dtype) if keep else ga_best_x
+    return j_ga, refined, keep, x_final
+
+
+def heldout_tables(job, tuned: jq.Gains, dtype) -> dict:
+    """Summary rows of the tuned and the paper's gains on the held-out winds."""
+    paper = jq.Gains.paper(dtype)
+
+    def table(gains):
+        return evaluate_table(
+            gains, job.config, job.laws, job.mean_speeds, job.heldout_seeds, job.turbulence,
+            job.direction,
+        )  # fmt: skip
+
+    return {
+        "mean_speeds": list(job.mean_speeds),
+        "seeds": list(job.heldout_seeds),
+        "turbulence": job.turbulence,
+        "tuned_gains": tuned.to_dict(),
+        "paper_gains": paper.to_dict(),
+        "tuned": table(tuned),
+        "paper": table(paper),
+    }
+
+
+def _summary(ctx, j_ga, refined, keep) -> dict:
+    job = ctx.job
+    return {
+        "job": job.name,
+        "laws": list(job.laws),
+        "tuned_fields": list(job.tune),
+        "objective_ga": j_ga,
+        "objective_refined": finite_or_none(refined["objective"]),
+        "kept": "refined" if keep else "ga",
+        "objective_final": refined["objective"] if keep else j_ga,
+        **paper_objective(job, ctx.single, ctx.population),
+        "penalty": job.config.penalty,
+        "generations": job.generations,
+        "population": job.ga.pop_size,
+        "refine_steps": job.refine_steps,
+        "train_winds": len(job.mean_speeds) * len(job.train_seeds),
+        **objective_settings(job),
+        "dtype": str(np.dtype(ctx.dtype)),
+    }
+
+
+def _timings(ctx, meta) -> dict:
+    gens, steps = meta["timings"]["generation"], meta["timings"]["refine"]
+    return {
+        "job": ctx.job.name,
+        "seconds_this_run": time.perf_counter() - ctx.t_start,
+        "seconds_per_generation_median": float(np.median(gens)) if gens else None,
+        "seconds_per_generation": gens,
+        "seconds_per_refine_step": steps,
+        "note": "generations and steps of earlier runs of a resumed job included",
+        "machine": machine_info(),
+    }
+
+
+def objective_label(job) -> str:
+    """The convergence plot's y label: what J is made of."""
+    terms = "ISE"
+    if job.effort_weight:
+        terms += " + effort term"
+    if job.pitch_weight:
+        terms += " + pitch term"
+    randomised = job.mass_scale_range is not None or job.drag_scale_range is not None
+    where = "training flights (randomised plants)" if randomised else "training winds"
+    if terms == "ISE":
+        return f"J = mean ISE over {where} [m^2]"
+    return f"J = mean {terms}\nover {where}"
+
+
+def _convergence_plot(ctx, meta, summary) -> None:
+    from jaxquad import plots
+
+    try:
+        plots.pyplot()
+    except ImportError:
+        ctx.log.note(
+            "convergence.png skipped: matplotlib not installed (pip install 'jaxquad[plot]')"
+        )
+        return
+    reference = caption = None
+    if summary["objective_paper"] is not None:
+        if summary["objective_paper_note"] is None:
+            reference = ("paper's gains", summary["objective_paper"])
+        else:
+            note = summary["objective_paper_note"]
+            caption = f"{note[0].upper()}{note[1:]}; their J is not drawn."
+    plots.convergence_figure(
+        meta["history"], meta["refine"], os.path.join(ctx.out, "convergence.png"),
+        f"tuning job '{ctx.job.name}': convergence", objective_label(ctx.job),
+        reference=reference, caption=caption,
+    )  # fmt: skip
+
+
+def finish(ctx, meta, state) -> dict:
+    """Choose, evaluate held-out, write every output file; returns the summary."""
+    j_ga, refined, keep, x_final = _choose(ctx, meta, state)
+    tuned = genome_to_gains(x_final, ctx.job.tune, ctx.job.base_gains)
+    heldout = heldout_tables(ctx.job, tuned, ctx.dtype)
+    summary = _summary(ctx, j_ga, refined, keep)
+    out = ctx.out
+    write_json(os.path.join(out, "best_gains.json"), tuned.to_dict())
+    write_json(os.path.join(out, "heldout.json"), heldout)
+    write_json(os.path.join(out, "summary.json"), summary)
+    write_history(out, meta)
+    write_refine(out, meta)
+    write_json(os.path.join(out, "timings.json"), _timings(ctx, meta))
+    _convergence_plot(ctx, meta, summary)
+    return summary

@@ -1,0 +1,334 @@
+"""The job file: a TOML schema read section by section into a frozen :class:`Job`.
+
+Each section has one small parser that checks its keys and returns the ``Job`` fields it
+defines; every error is a :class:`JobError` naming the key and what it accepts. Jobs come
+from a file path or, by name, from the bundled jobs (the package data ``jaxquad.jobs``,
+which is the repository's ``tuning/`` folder).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import tomllib
+from importlib import resources
+
+import jaxquad as jq
+from jaxquad._config import FIELDS as CONFIG_FIELDS
+from jaxquad._ga import GAParams
+from jaxquad._io import parse_seeds
+from jaxquad.tuning._genome import LAW_GAINS
+
+DEFAULT_BOUNDS = (0.1, 100.0)  # per tuned gain, docs/model.md §9
+SCENARIOS = ("paper", "flight")
+SEED_FORMS = "list of integers or a range like '0-15'"
+
+
+class JobError(ValueError):
+    """A bad job (file, key or value), a damaged checkpoint or a busy folder: the message
+    names the key or file and what is accepted."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """A validated tuning job (see ``tuning/*.toml``)."""
+
+    name: str
+    laws: tuple
+    tune: tuple
+    seed: int
+    x64: bool
+    config: jq.Config
+    base_gains: jq.Gains
+    mean_speeds: tuple
+    train_seeds: tuple
+    heldout_seeds: tuple
+    turbulence: float
+    direction: float
+    lower: tuple
+    upper: tuple
+    ga: GAParams
+    generations: int
+    checkpoint_every: int
+    refine_steps: int
+    learning_rate: float
+    clip_norm: float
+    source_hash: str
+    scenario: str = "paper"
+    effort_weight: float = 0.0
+    pitch_limit: float = 0.6
+    pitch_weight: float = 0.0
+    mass_scale_range: tuple | None = None
+    drag_scale_range: tuple | None = None
+
+
+SECTIONS = {
+    "": {
+        "name", "laws", "tune", "seed", "x64", "config", "wind", "bounds", "ga", "refine",
+        "gains", "scenario", "objective", "randomize",
+    },
+    "wind": {"mean_speeds", "train_seeds", "heldout_seeds", "turbulence", "direction"},
+    "ga": {"population", "generations", "checkpoint_every", *GAParams._fields} - {"pop_size"},
+    "refine": {"steps", "learning_rate", "clip_norm"},
+    "objective": {"effort", "pitch_limit", "pitch_weight"},
+    "randomize": {"mass_scale", "drag_scale"},
+}  # fmt: skip
+
+
+# --------------------------------------------------------------------------- values
+
+
+def _num(key, v, lo=None, hi=None, integer=False, open_lo=False):
+    """``v`` if it is a (finite, or integer) number in the range; else a JobError."""
+    ok_type = isinstance(v, int) if integer else isinstance(v, int | float)
+    if isinstance(v, bool) or not ok_type or (not integer and not math.isfinite(v)):
+        raise JobError(
+            f"{key}: expected {'an integer' if integer else 'a finite number'}, got {v!r}"
+        )
+    if lo is not None and (v <= lo if open_lo else v < lo):
+        raise JobError(f"{key}: must be {'>' if open_lo else '>='} {lo}, got {v!r}")
+    if hi is not None and v > hi:
+        raise JobError(f"{key}: must be <= {hi}, got {v!r}")
+    return v
+
+
+def _seed_text(key, text: str) -> tuple:
+    """'0-15' or '0,3,7' (ranges inclusive, ascending) -> non-negative ints."""
+    try:
+        return tuple(parse_seeds(text))
+    except ValueError as e:
+        raise JobError(f"{key}: {e}") from None
+
+
+def _seeds(key, v) -> tuple:
+    if isinstance(v, str):
+        return _seed_text(key, v)
+    if not isinstance(v, list) or not v:
+        raise JobError(f"{key}: expected a non-empty {SEED_FORMS}")
+    return tuple(_num(f"{key}[]", s, lo=0, integer=True) for s in v)
+
+
+def _pair(key, v, strict):
+    """A [low, high] list of positive numbers with low < high (``strict``) or <= high."""
+    need = "0 < low < high" if strict else "0 < low <= high"
+    if not isinstance(v, list) or len(v) != 2:
+        raise JobError(f"{key}: expected [low, high] with {need}, got {v!r}")
+    lo = float(_num(f"{key}[0]", v[0], lo=0, open_lo=True))
+    hi = float(_num(f"{key}[1]", v[1], lo=0, open_lo=True))
+    if not (lo < hi if strict else lo <= hi):
+        raise JobError(f"{key}: need {need}, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def _table(raw, key, what) -> dict:
+    """raw[key] (default empty) if it is a TOML table; else a JobError naming the key."""
+    value = raw.get(key, {})
+    if not isinstance(value, dict):
+        raise JobError(f"{key}: expected {what}")
+    return value
+
+
+def _reject_unknown(section, table, accepted, problem="unknown key; accepted") -> None:
+    """A JobError naming the first key of ``table`` not in ``accepted`` (listed)."""
+    for k in table:
+        if k not in accepted:
+            where = f"{section}.{k}" if section else k
+            raise JobError(f"{where}: {problem}: {', '.join(accepted)}")
+
+
+def _check_keys(section, table) -> None:
+    if not isinstance(table, dict):
+        raise JobError(f"{section}: expected a table")
+    _reject_unknown(section, table, sorted(SECTIONS[section]))
+
+
+# --------------------------------------------------------------------------- sections
+
+
+def _identity(raw, default_name) -> dict:
+    """name, laws, tune, seed, x64, scenario (the top-level keys)."""
+    name = raw.get("name", default_name)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise JobError(f"name: expected a non-empty string without '/', got {name!r}")
+    laws_raw = raw.get("laws", "both")
+    if laws_raw not in (1, 2, "both") or isinstance(laws_raw, bool):
+        raise JobError(f'laws: accepted 1, 2 or "both", got {laws_raw!r}')
+    tune = raw.get("tune", list(LAW_GAINS[laws_raw]))
+    if not isinstance(tune, list) or not tune or any(t not in jq.Gains._fields for t in tune):
+        raise JobError(f"tune: expected a non-empty list of gain names from {jq.Gains._fields}")
+    if len(set(tune)) != len(tune):
+        raise JobError("tune: gain names must be unique")
+    x64 = raw.get("x64", False)
+    if not isinstance(x64, bool):
+        raise JobError(f"x64: expected true or false, got {x64!r}")
+    scenario = raw.get("scenario", "paper")
+    if scenario not in SCENARIOS:
+        raise JobError(f'scenario: accepted "paper" or "flight", got {scenario!r}')
+    laws = (1, 2) if laws_raw == "both" else (laws_raw,)
+    seed = _num("seed", raw.get("seed", 0), lo=0, integer=True)
+    return dict(name=name, laws=laws, tune=tuple(tune), seed=seed, x64=x64, scenario=scenario)
+
+
+def _config_section(raw, scenario) -> dict:
+    """[config]: Config fields over the scenario's preset (docs/model.md §17)."""
+    cfg_raw = _table(raw, "config", "a table of Config fields")
+    _reject_unknown("config", cfg_raw, CONFIG_FIELDS)
+    if "law" in cfg_raw:
+        raise JobError("config.law: set the job's laws with the top-level key 'laws'")
+    try:
+        config = (jq.Config.flight if scenario == "flight" else jq.Config)(**cfg_raw)
+    except (ValueError, TypeError) as e:
+        raise JobError(str(e)) from None
+    return dict(config=config)
+
+
+def _objective_section(raw) -> dict:
+    """[objective]: effort and pitch-limit terms of the flight cost (docs/model.md §19)."""
+    obj = raw.get("objective", {})
+    limit = obj.get("pitch_limit", 0.6)
+    return dict(
+        effort_weight=float(_num("objective.effort", obj.get("effort", 0.0), lo=0)),
+        pitch_limit=float(_num("objective.pitch_limit", limit, lo=0, open_lo=True)),
+        pitch_weight=float(_num("objective.pitch_weight", obj.get("pitch_weight", 0.0), lo=0)),
+    )
+
+
+def _randomize_section(raw) -> dict:
+    """[randomize]: ranges of the training plants' mass and drag scales (§15, §19)."""
+    rnd = raw.get("randomize", {})
+    out = {}
+    for key, field in (("mass_scale", "mass_scale_range"), ("drag_scale", "drag_scale_range")):
+        v = rnd.get(key)
+        out[field] = None if v is None else _pair(f"randomize.{key}", v, strict=False)
+    return out
+
+
+def _gains_section(raw) -> dict:
+    """[gains]: fixed values of gains (the untuned ones keep them; default the paper's)."""
+    gains_raw = _table(raw, "gains", "a table of fixed gain values")
+    _reject_unknown("gains", gains_raw, jq.Gains._fields, "unknown gain; accepted")
+    for k, v in gains_raw.items():
+        _num(f"gains.{k}", v, lo=0, open_lo=True)
+    return dict(base_gains=jq.Gains.from_dict(gains_raw))
+
+
+def _wind_section(raw) -> dict:
+    """[wind]: training and held-out batches (mean speeds x gust seeds, docs/model.md §3)."""
+    wind = raw.get("wind", {})
+    speeds = wind.get("mean_speeds", [0.0, 1.0, 5.0, 10.0])
+    if not isinstance(speeds, list) or not speeds:
+        raise JobError("wind.mean_speeds: expected a non-empty list of speeds [m/s]")
+    train = _seeds("wind.train_seeds", wind.get("train_seeds", [0, 1, 2, 3]))
+    held = _seeds("wind.heldout_seeds", wind.get("heldout_seeds", "1000-1015"))
+    if set(train) & set(held):
+        raise JobError("wind.heldout_seeds: must not overlap wind.train_seeds")
+    return dict(
+        mean_speeds=tuple(float(_num("wind.mean_speeds[]", s, lo=0)) for s in speeds),
+        train_seeds=train,
+        heldout_seeds=held,
+        turbulence=float(_num("wind.turbulence", wind.get("turbulence", 0.2), lo=0)),
+        direction=float(_num("wind.direction", wind.get("direction", math.pi / 2))),
+    )
+
+
+def _bounds_section(raw, tune) -> dict:
+    """[bounds]: [low, high] per tuned gain (default DEFAULT_BOUNDS)."""
+    bounds_raw = _table(raw, "bounds", "a table of [low, high] per gain")
+    _reject_unknown("bounds", bounds_raw, tune, "not a tuned gain; tuned")
+    pairs = [
+        _pair(f"bounds.{n}", bounds_raw.get(n, list(DEFAULT_BOUNDS)), strict=True) for n in tune
+    ]
+    return dict(lower=tuple(p[0] for p in pairs), upper=tuple(p[1] for p in pairs))
+
+
+def _ga_section(raw) -> dict:
+    """[ga]: population, generations, checkpoint interval and GAParams fields."""
+    ga_raw = dict(raw.get("ga", {}))
+    pop = _num("ga.population", ga_raw.pop("population", 64), lo=4, integer=True)
+    gens = _num("ga.generations", ga_raw.pop("generations", 30), lo=1, integer=True)
+    every = _num("ga.checkpoint_every", ga_raw.pop("checkpoint_every", 5), lo=1, integer=True)
+    ga_kw = {}
+    for k, v in ga_raw.items():
+        is_int = isinstance(getattr(GAParams(), k), int)
+        ga_kw[k] = _num(f"ga.{k}", v, lo=0, integer=is_int)
+        if k in ("crossover_rate", "mutation_rate", "mutation_decay") and v > 1:
+            raise JobError(f"ga.{k}: accepted range [0, 1], got {v!r}")
+    ga = GAParams(pop_size=pop, **ga_kw)
+    if not 0 <= ga.n_elite < pop:
+        raise JobError(f"ga.n_elite: accepted range [0, population), got {ga.n_elite}")
+    if not 1 <= ga.tournament_size <= pop:
+        raise JobError(
+            f"ga.tournament_size: accepted range [1, population], got {ga.tournament_size}"
+        )
+    return dict(ga=ga, generations=gens, checkpoint_every=every)
+
+
+def _refine_section(raw) -> dict:
+    """[refine]: optax Adam steps, learning rate and gradient clipping norm."""
+    ref = raw.get("refine", {})
+    lr = ref.get("learning_rate", 0.02)
+    return dict(
+        refine_steps=_num("refine.steps", ref.get("steps", 40), lo=0, integer=True),
+        learning_rate=float(_num("refine.learning_rate", lr, lo=0, open_lo=True)),
+        clip_norm=float(_num("refine.clip_norm", ref.get("clip_norm", 1.0), lo=0, open_lo=True)),
+    )
+
+
+# --------------------------------------------------------------------------- jobs
+
+
+def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
+    """Validate a parsed TOML job; ``raw_bytes`` (the file) gives the job's source hash,
+    which ties a checkpoint to the file that made it."""
+    _check_keys("", raw)
+    for s in ("wind", "ga", "refine", "objective", "randomize"):
+        _check_keys(s, raw.get(s, {}))
+    kw = _identity(raw, default_name)
+    kw.update(_config_section(raw, kw["scenario"]))
+    kw.update(_objective_section(raw))
+    kw.update(_randomize_section(raw))
+    kw.update(_gains_section(raw))
+    kw.update(_wind_section(raw))
+    kw.update(_bounds_section(raw, kw["tune"]))
+    kw.update(_ga_section(raw))
+    kw.update(_refine_section(raw))
+    return Job(**kw, source_hash=hashlib.sha256(raw_bytes).hexdigest())
+
+
+def _parse_bytes(raw_bytes: bytes, where: str, default_name: str) -> Job:
+    try:
+        raw = tomllib.loads(raw_bytes.decode())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise JobError(f"{where}: not valid TOML ({e})") from None
+    return parse_job(raw, default_name, raw_bytes)
+
+
+def load_job(path: str) -> Job:
+    """Parse and validate a TOML job file; raises :class:`JobError` naming the key."""
+    try:
+        with open(path, "rb") as fh:
+            raw_bytes = fh.read()
+    except OSError as e:
+        raise JobError(f"{path}: cannot read ({e.strerror})") from None
+    return _parse_bytes(raw_bytes, path, os.path.splitext(os.path.basename(path))[0])
+
+
+def bundled_jobs() -> tuple[str, ...]:
+    """Names of the jobs installed with the package (``jaxquad tune NAME``)."""
+    folder = resources.files("jaxquad.jobs")
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
+
+
+def find_job(spec: str) -> Job:
+    """The job ``spec`` names: an existing file, else a bundled job (``paper``, ...)."""
+    if os.path.isfile(spec):
+        return load_job(spec)
+    names = bundled_jobs()
+    if spec in names:
+        resource = resources.files("jaxquad.jobs") / f"{spec}.toml"
+        return _parse_bytes(resource.read_bytes(), f"bundled job {spec}", spec)
+    raise JobError(
+        f"job: {spec!r} is neither a file nor a bundled job; bundled: {', '.join(names)}"
+    )

@@ -1,0 +1,148 @@
+"""The tuning objective (paper section V, docs/model.md §19).
+
+J(gains) is the mean, over a training batch of winds (mean speeds x gust seeds, §3) and over
+the job's laws, of the flight cost: the ISE (eq. 42, §8), plus ``effort`` x the flight's
+control effort and ``pitch_weight`` x max(0, peak_pitch - pitch_limit)^2. A diverged flight
+costs the divergence penalty ``config.penalty`` alone (§8). With a ``[randomize]`` section
+each training flight flies its own plant, mass and drag scaled by factors drawn once from
+the job's seed (§15). Every individual flies the same gusts and plants (common random
+numbers).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
+
+import jaxquad as jq
+from jaxquad._rollout import batch_mesh
+from jaxquad.tuning._genome import gains_to_genome, genome_to_gains
+from jaxquad.tuning._job import Job
+
+# fold_in constant of the plant draws' key (the GA uses PRNGKey(seed) itself)
+_PLANT_STREAM = 0x504C414E  # "PLAN"
+
+
+def plant_draws(job: Job, n_flights: int, dtype=None):
+    """The training plants' scale factors: (mass_scale, drag_scale), each (n_flights,)
+    drawn uniformly from the job's ranges with a key from the job's seed (the same
+    draws every call: common random numbers); a factor the job does not randomise is
+    all ones. None when the job randomises nothing."""
+    if job.mass_scale_range is None and job.drag_scale_range is None:
+        return None
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    key = jax.random.fold_in(jax.random.PRNGKey(job.seed), _PLANT_STREAM)
+    out = []
+    ranges = (job.mass_scale_range, job.drag_scale_range)
+    for k, rng in zip(jax.random.split(key), ranges, strict=True):
+        if rng is None:
+            out.append(jnp.ones((n_flights,), dtype))
+        else:
+            out.append(jax.random.uniform(k, (n_flights,), dtype, rng[0], rng[1]))
+    return tuple(out)
+
+
+def flight_cost(costs: jq.Costs, job: Job):
+    """Per-flight cost: ISE + effort x effort + pitch_weight x max(0, peak_pitch -
+    pitch_limit)^2, the penalty alone (``costs.ise``) for a diverged flight. With both
+    weights 0 it is ``costs.ise`` itself (the paper's objective, bit for bit)."""
+    extra = None
+    if job.effort_weight:
+        extra = job.effort_weight * costs.effort
+    if job.pitch_weight:
+        over = jnp.maximum(costs.peak_pitch - job.pitch_limit, 0.0)
+        term = job.pitch_weight * over**2
+        extra = term if extra is None else extra + term
+    if extra is None:
+        return costs.ise
+    return jnp.where(costs.diverged, costs.ise, costs.ise + extra)
+
+
+def make_objective(job: Job, seeds=None):
+    """J(genome) for a (D,) genome and the population version (P, D) -> ((P,), diverged
+    fraction), both jit-compiled. Common random numbers: one wind batch and, for a
+    randomised job, one plant per flight (:func:`plant_draws`)."""
+    seeds = job.train_seeds if seeds is None else seeds
+    winds = jq.wind_batch(job.mean_speeds, seeds, job.direction, job.turbulence)
+    configs = [job.config.replace(law=law) for law in job.laws]
+    dtype = jnp.result_type(float)
+    draws = plant_draws(job, int(winds.speed.shape[0]), dtype)
+    phys = None
+    if draws is not None:  # one plant per flight (scaled_physical broadcasts every leaf)
+        phys = jq.scaled_physical(job.config.physical(dtype), *draws)
+
+    def costs(gains):
+        return [jq.evaluate(gains, c, winds, phys) for c in configs]
+
+    def population(genomes):
+        gains = genome_to_gains(genomes, job.tune, job.base_gains)
+        cs = costs(gains)
+        j = sum(flight_cost(c, job).mean(axis=-1) for c in cs) / len(cs)
+        div = sum(c.diverged.mean() for c in cs) / len(cs)
+        return j, div
+
+    def single(genome):
+        gains = genome_to_gains(genome, job.tune, job.base_gains)
+        return sum(flight_cost(c, job).mean() for c in costs(gains)) / len(configs)
+
+    return jax.jit(single), jax.jit(population)
+
+
+def replicated(tree):
+    """``tree`` replicated on every device of the batch mesh (``evaluate`` shards the winds
+    over it, docs/model.md §10), as the jitted objective and phases return their arrays:
+    a fresh state or one read back from a checkpoint then hits the same compiled step
+    instead of compiling a second one."""
+    mesh = batch_mesh()
+    return tree if mesh is None else jax.device_put(tree, NamedSharding(mesh, PartitionSpec()))
+
+
+def paper_note(j: float, div: float, penalty: float) -> str | None:
+    """What the paper gains' J is made of when some of their training flights diverged
+    (each contributes the penalty, so div x penalty of the mean J is penalty); else None."""
+    if not div > 0:
+        return None
+    return (
+        f"the paper's gains diverge on {100 * div:.3g}% of the training flights; each counts "
+        f"as the divergence penalty config.penalty = {penalty:g} m^2 (not a measured error), "
+        f"so {div * penalty:.6g} of this J = {j:.6g} is penalty"
+    )
+
+
+def paper_objective(job: Job, single, population) -> dict:
+    """J of the paper's gains on the training batch, the fraction of its flights that
+    diverged and, when some did, a note that J is then made of the divergence penalty.
+    All None when the job's fixed gains are not the paper's (J would mean another set)."""
+    dtype = jnp.result_type(float)
+    paper = jq.Gains.paper(dtype)
+    if any(getattr(job.base_gains, n) != getattr(paper, n) for n in jq.Gains._fields):
+        return {"objective_paper": None, "objective_paper_diverged": None,
+                "objective_paper_note": None}  # fmt: skip
+    genome = replicated(gains_to_genome(paper, job.tune).astype(dtype))
+    j = float(single(genome))
+    # the population objective is compiled for pop_size individuals: fly P copies
+    div = float(population(jnp.tile(genome, (job.ga.pop_size, 1)))[1])
+    note = paper_note(j, div, job.config.penalty)
+    return {"objective_paper": j, "objective_paper_diverged": div, "objective_paper_note": note}
+
+
+def objective_settings(job: Job) -> dict:
+    """The job's objective and plant randomisation, JSON-able (for summary.json)."""
+    draws = plant_draws(job, len(job.mean_speeds) * len(job.train_seeds))
+    return {
+        "scenario": job.scenario,
+        "objective": {
+            "effort": job.effort_weight,
+            "pitch_limit": job.pitch_limit,
+            "pitch_weight": job.pitch_weight,
+        },
+        "randomize": {
+            "mass_scale": None if job.mass_scale_range is None else list(job.mass_scale_range),
+            "drag_scale": None if job.drag_scale_range is None else list(job.drag_scale_range),
+            "seed": job.seed if draws is not None else None,
+            "train_mass_scale": None if draws is None else np.asarray(draws[0]).tolist(),
+            "train_drag_scale": None if draws is None else np.asarray(draws[1]).tolist(),
+        },
+    }

@@ -1,0 +1,229 @@
+"""Running a job: the GA phase, the refinement phase, then the finish (``_finish.py``).
+
+Phases ga -> refine -> heldout -> done. The GA (``jaxquad._ga``, one jit-compiled
+ask / evaluate / tell per generation) searches the log-gains within the bounds; Adam
+(optax, with global-norm clipping) then refines its best through the differentiable
+rollout, clipped to the same box, keeping the best iterate. The job checkpoints every
+``checkpoint_every`` generations / steps and at each phase's end, so a killed job resumed
+with ``resume=True`` produces bitwise the same results as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxquad._ga import ga_ask, ga_init, ga_tell
+from jaxquad._io import remove_orphans
+from jaxquad.tuning import _finish
+from jaxquad.tuning._checkpoint import (
+    RefineState,
+    damaged,
+    load_checkpoint,
+    restore,
+    save_checkpoint,
+)
+from jaxquad.tuning._job import Job, JobError
+from jaxquad.tuning._lock import job_lock
+from jaxquad.tuning._log import Log
+from jaxquad.tuning._objective import make_objective, replicated
+
+
+@dataclasses.dataclass
+class RunContext:
+    """What every phase of one run shares."""
+
+    job: Job
+    out: str
+    log: Log
+    dtype: object
+    lower: jax.Array  # (D,) log-bounds
+    upper: jax.Array
+    single: object  # jit J(genome)
+    population: object  # jit (P, D) -> ((P,), diverged fraction)
+    t_start: float
+
+
+def run_job(job: Job, out: str, resume: bool = False, log=None) -> dict:
+    """Run (or, with ``resume``, continue) ``job`` in folder ``out``; returns its summary.
+
+    ``log``: the stream for notes and progress (default: ``sys.stderr`` at call time).
+    While it runs the folder is locked (``out/.lock``); a damaged checkpoint, a busy folder
+    or a checkpoint of another job file is a :class:`JobError`, raised before any file of
+    ``out`` changes."""
+    log = log if isinstance(log, Log) else Log(log)
+    dtype = jnp.result_type(float)
+    if job.x64 and dtype != jnp.float64:
+        raise JobError("x64: the job asks for float64; enable jax_enable_x64 before running it")
+    with job_lock(out, job.name, log):
+        ctx = _context(job, out, log, dtype)
+        meta, state, arrays = _start(ctx, resume)
+        for name in remove_orphans(out):
+            log.note(f"{out}: removed {name}, left by a write that was cut short")
+        state = _ga_phase(ctx, meta, state)
+        if meta["phase"] == "refine":
+            _refine_phase(ctx, meta, state, arrays)
+        summary = _finish.finish(ctx, meta, state)
+        meta["phase"] = "done"
+        checkpoint(ctx, meta, state)
+        return summary
+
+
+def _context(job, out, log, dtype) -> RunContext:
+    lower = jnp.log(jnp.asarray(job.lower, dtype))
+    upper = jnp.log(jnp.asarray(job.upper, dtype))
+    single, population = make_objective(job)
+    return RunContext(job, out, log, dtype, lower, upper, single, population, time.perf_counter())
+
+
+def _start(ctx: RunContext, resume: bool):
+    """(meta, GA state, checkpoint arrays) of a fresh run or of the checkpoint resumed."""
+    job = ctx.job
+    template = ga_init(jax.random.PRNGKey(job.seed), ctx.lower, ctx.upper, job.ga)
+    ck = load_checkpoint(ctx.out) if resume else None
+    if ck is None:
+        if resume:
+            ctx.log.note(f"--resume: no checkpoint in {ctx.out}; starting {job.name} afresh")
+        meta = {"source_hash": job.source_hash, "phase": "ga", "history": [], "refine": []}
+        meta["timings"] = {"generation": [], "refine": []}
+        return meta, replicated(template), {}
+    meta, arrays = ck
+    if meta["source_hash"] != job.source_hash:
+        raise JobError(f"--resume: the checkpoint in {ctx.out} belongs to a different job file")
+    meta.setdefault("timings", {"generation": [], "refine": []})
+    state = replicated(restore(ctx.out, arrays, "ga", template))
+    ctx.log.note(f"resuming {job.name} at phase {meta['phase']}")
+    return meta, state, arrays
+
+
+def checkpoint(ctx: RunContext, meta, state, refine=None) -> None:
+    """The checkpoint, and history.csv as it stands."""
+    save_checkpoint(ctx.out, meta, state, refine)
+    _finish.write_history(ctx.out, meta)
+
+
+def _due(done: int, total: int, every: int) -> bool:
+    return done % every == 0 or done == total
+
+
+# --------------------------------------------------------------------------- GA
+
+
+def _generation_fn(ctx: RunContext):
+    """One jit-compiled generation: ask, evaluate the population, tell."""
+    job, lower, upper = ctx.job, ctx.lower, ctx.upper
+
+    @jax.jit
+    def generation(state):
+        pop, state = ga_ask(state, lower, upper, job.ga)
+        fit, div = ctx.population(pop)
+        return ga_tell(state, pop, fit, job.ga), fit, div
+
+    return generation
+
+
+def _history_row(generation, fit, div, state) -> dict:
+    fit = np.asarray(fit, dtype=np.float64)
+    finite = fit[np.isfinite(fit)]
+    return {
+        "generation": generation,
+        "best": float(finite.min()) if finite.size else math.inf,
+        "median": float(np.median(finite)) if finite.size else math.inf,
+        "worst_finite": float(finite.max()) if finite.size else math.inf,
+        "frac_diverged": float(div),
+        "best_so_far": float(state.best_f),
+    }
+
+
+def _ga_phase(ctx: RunContext, meta, state):
+    """Generations until ``job.generations``; the GA state at the end."""
+    if meta["phase"] != "ga":
+        return state
+    job = ctx.job
+    generation = _generation_fn(ctx)
+    while len(meta["history"]) < job.generations:
+        t0 = time.perf_counter()
+        state, fit, div = jax.block_until_ready(generation(state))
+        seconds = time.perf_counter() - t0
+        g = len(meta["history"]) + 1
+        meta["history"].append(_history_row(g, fit, div, state))
+        meta["timings"]["generation"].append(seconds)
+        best = meta["history"][-1]["best_so_far"]
+        ctx.log.progress(
+            f"{job.name} GA", g, job.generations, f"best J {best:.5g} ({seconds:.2f} s/gen)"
+        )
+        if _due(g, job.generations, job.checkpoint_every):
+            if g == job.generations:
+                meta["phase"] = "refine"
+            checkpoint(ctx, meta, state)
+    return state
+
+
+# --------------------------------------------------------------------------- refinement
+
+
+def _refine_step_fn(ctx: RunContext, opt):
+    """One jit-compiled Adam step on the log-gains; non-finite gradient entries are 0."""
+    value_and_grad = jax.jit(jax.value_and_grad(ctx.single))
+    lower, upper = ctx.lower, ctx.upper
+
+    @jax.jit
+    def refine_step(s: RefineState):
+        j, g = value_and_grad(s.params)
+        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        better = j < s.best_objective
+        best_params = jnp.where(better, s.params, s.best_params)
+        best_objective = jnp.where(better, j, s.best_objective)
+        upd, opt_state = opt.update(g, s.opt_state, s.params)
+        x = jnp.clip(optax.apply_updates(s.params, upd), lower, upper)
+        new = RefineState(x, opt_state, s.step + 1, best_params, best_objective)
+        return new, j, optax.tree.norm(g)
+
+    return refine_step
+
+
+def _refine_start(ctx: RunContext, meta, state, arrays, opt) -> RefineState:
+    """The refinement's state: from the checkpoint, else at the GA's best."""
+    x0 = jnp.asarray(state.best_x, ctx.dtype)
+    inf = jnp.asarray(math.inf, ctx.dtype)
+    template = RefineState(x0, opt.init(x0), jnp.asarray(0, jnp.int32), x0, inf)
+    if not any(k.startswith("refine") for k in arrays):
+        return replicated(template)
+    carry = restore(ctx.out, arrays, "refine", template)
+    if int(carry.step) != len(meta["refine"]):
+        raise damaged(ctx.out, f"refine step {int(carry.step)} but {len(meta['refine'])} rows")
+    return replicated(carry)
+
+
+def _refine_phase(ctx: RunContext, meta, state, arrays) -> None:
+    """Adam steps until ``job.refine_steps``; records the best of them and the last
+    iterate as meta["refine_best"], then moves to the held-out phase."""
+    job = ctx.job
+    opt = optax.chain(optax.clip_by_global_norm(job.clip_norm), optax.adam(job.learning_rate))
+    carry = _refine_start(ctx, meta, state, arrays, opt)
+    refine_step = _refine_step_fn(ctx, opt)
+    while len(meta["refine"]) < job.refine_steps:
+        t0 = time.perf_counter()
+        carry, j, gn = jax.block_until_ready(refine_step(carry))
+        meta["timings"]["refine"].append(time.perf_counter() - t0)
+        row = {"step": len(meta["refine"]), "objective": float(j), "grad_norm": float(gn)}
+        meta["refine"].append(row)
+        k = len(meta["refine"])
+        ctx.log.progress(f"{job.name} refine", k, job.refine_steps, f"J {float(j):.5g}")
+        if _due(k, job.refine_steps, job.checkpoint_every):
+            checkpoint(ctx, meta, state, carry)
+    j_last = float(ctx.single(carry.params))  # the last iterate is evaluated too
+    if float(carry.best_objective) < j_last:
+        x_best, j_best = carry.best_params, float(carry.best_objective)
+    else:
+        x_best, j_best = carry.params, j_last
+    meta["refine_best"] = {"objective": j_best, "genome": np.asarray(x_best).tolist()}
+    meta["phase"] = "heldout"
+    checkpoint(ctx, meta, state, carry)
+    _finish.write_refine(ctx.out, meta)
