@@ -2,7 +2,8 @@
 # Throughput of jaxquad.evaluate at several git revisions, same machine, one after another:
 #   bash benchmarks/compare_revisions.sh REV [REV ...] [-- throughput.py flags]
 # Each revision's src/ is checked out into a temporary worktree and probed by this
-# checkout's benchmarks/throughput.py with the project's virtual environment.
+# checkout's benchmarks/throughput.py with the project's virtual environment (jaxquad alone;
+# the full benchmark against the peers is python -m benchmarks.bench, for this checkout).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 revs=()

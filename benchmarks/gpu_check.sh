@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# GPU check of the benchmark (python -m jaxquad.bench) on a fresh machine with one NVIDIA GPU.
+# GPU check of the benchmark (python -m benchmarks.bench, unchanged) on a fresh machine with one
+# NVIDIA GPU, from a checkout of this repository.
 #
 #   bash benchmarks/gpu_check.sh [extra bench flags]      # from anywhere; runs in the repo root
 #
@@ -51,7 +52,7 @@ EOF
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv || true
 
 export PYTHONUNBUFFERED=1
-"$PY" -m jaxquad.bench \
+"$PY" -m benchmarks.bench \
     --batches 1,1024,8192,65536 \
     --laws 1 \
     --numpy-batches 1,64 \

@@ -1,7 +1,9 @@
 """Rollout-steps per second of ``jaxquad.evaluate`` for a few batch sizes (float32).
 
 A small probe for before/after comparisons of the core (see compare_revisions.sh): it
-uses only the public API every revision has. Prints one line per batch size.
+uses only the public API every revision has. Prints one line per batch size. The full
+benchmark, jaxquad against its NumPy, numba and SciPy peers, is ``python -m benchmarks.bench``
+(this checkout only); the fast numba peer alone is ``python -m benchmarks.numba_speed``.
 """
 
 import argparse

@@ -40,6 +40,7 @@ def test_derived_form_has_designed_poles():
     np.testing.assert_allclose(eig, designed, rtol=0, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_paper_form_has_the_printed_cubic():
     lam, kv, kq = float(GAINS.lam), float(GAINS.k_v), float(GAINS.k_q)
     eig = np.sort_complex(np.linalg.eigvals(_block(_trim_jacobian("paper"), SPEED_PITCH)))
@@ -99,6 +100,7 @@ def test_state_layout_blocks():
     assert b.vehicle.shape == (9,) and b.cost.tolist() == [17.0, 18.0, 19.0]
 
 
+@pytest.mark.slow
 def test_waypoint_path_interpolates_and_is_smooth():
     ts = np.linspace(0.0, 10.0, 21)
     pts = np.asarray(jax.vmap(jq._paths.helix)(jnp.asarray(ts)))

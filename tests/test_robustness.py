@@ -108,6 +108,7 @@ def test_delay_walk_reuses_known_costs_and_checks_groups():
         robustness.delay_margins(_gains(), DELAY_CFG, winds, {"x": np.zeros(2, bool)})
 
 
+@pytest.mark.slow
 def test_corners_equal_direct_evaluate_with_config_replace():
     cfg = jq.Config(duration=1.0, dt=0.01)
     winds = jq.wind_batch([0.0, 5.0], [0, 1])

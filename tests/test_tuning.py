@@ -95,7 +95,10 @@ def _write(tmp_path, text, name="job.toml"):
             r"^wind\.heldout_seeds: must not overlap",
         ),
         ("[wind]\ntrain_seeds = '5-2'\n", r"^wind\.train_seeds: range 5-2 is descending"),
-        ("[wind]\ntrain_seeds = 'a-b'\n", r"^wind\.train_seeds: expected a list of integers or a"),
+        (
+            "[wind]\ntrain_seeds = 'a-b'\n",
+            r"^wind\.train_seeds: expected e.g. 0-15 or 0,1,2, got 'a-b'",
+        ),
         ("[wind]\nheldout_seeds = []\n", r"^wind\.heldout_seeds: expected a non-empty list"),
         ("[wind]\ntrain_seeds = [-1]\n", r"^wind\.train_seeds\[\]: must be >= 0"),
         ("[bounds]\nlam = [10.0, 1.0]\n", r"^bounds\.lam: need 0 < low < high"),

@@ -42,8 +42,9 @@ _U1_MIN, _U1_MAX = THRUST_MIN_G * MASS * GRAV, THRUST_MAX_G * MASS * GRAV
 
 
 def wrap(a):
-    """The model's wrap to [-pi, pi], a - 2 pi round(a / 2 pi) (docs/model.md §5)."""
-    return a - (2 * np.pi) * np.round(a / (2 * np.pi))
+    """The model's wrap to [-pi, pi], atan2(sin a, cos a) (docs/model.md §5; the core
+    computes the same function as a - 2 pi round(a / 2 pi))."""
+    return np.arctan2(np.sin(a), np.cos(a))
 
 
 def _velocity_command(ex, ey, q1, q2, vxr, vyr, gains, law):

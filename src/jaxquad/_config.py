@@ -196,16 +196,7 @@ class Config:
         if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
             raise ValueError("config.initial_offset: must be three finite numbers [m]")
         object.__setattr__(self, "initial_offset", offset)
-        for name in (
-            "duration", "dt", "mass", "ix", "iy", "iz", "gravity", "kp_phi", "kd_phi", "kp_z",
-            "kd_z", "kp_psi", "kd_psi", "filter_bandwidth", "v_min", "cos_floor",
-            "thrust_max_g", "max_position_error", "max_tilt", "penalty", "mass_scale",
-            "drag_scale", "arm_length", "thrust_to_weight", "yaw_moment_ratio",
-            "motor_time_constant",
-        ):  # fmt: skip
-            _positive(name, getattr(self, name))
-        for name in ("drag_x", "drag_y", "drag_z", "thrust_min_g", "delay", "altitude_ki"):
-            _nonnegative(name, getattr(self, name))
+        self._check_ranges()
         if self.thrust_min_g >= self.thrust_max_g:
             raise ValueError("config.thrust_min_g: must be below thrust_max_g")
         if self.penalty <= self.max_position_error**2:
@@ -224,6 +215,18 @@ class Config:
             )
 
         self._check_delay()
+
+    def _check_ranges(self) -> None:
+        for name in (
+            "duration", "dt", "mass", "ix", "iy", "iz", "gravity", "kp_phi", "kd_phi", "kp_z",
+            "kd_z", "kp_psi", "kd_psi", "filter_bandwidth", "v_min", "cos_floor",
+            "thrust_max_g", "max_position_error", "max_tilt", "penalty", "mass_scale",
+            "drag_scale", "arm_length", "thrust_to_weight", "yaw_moment_ratio",
+            "motor_time_constant",
+        ):  # fmt: skip
+            _positive(name, getattr(self, name))
+        for name in ("drag_x", "drag_y", "drag_z", "thrust_min_g", "delay", "altitude_ki"):
+            _nonnegative(name, getattr(self, name))
 
     def _check_delay(self) -> None:
         if self.delay == 0:

@@ -97,20 +97,11 @@ def _cast(tree, dtype):
     return type(tree)(*(jnp.asarray(v, dtype) for v in tree))
 
 
-def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physical, record):
-    """The scan. Returns (costs, diverged_step, outputs or None). Unbatched.
-
-    ``nominal``: the vehicle the controller knows; ``plant``: the one flown."""
-    dtype = _dtype_of(gains)
-    gains, nominal, plant = _cast(gains, dtype), _cast(nominal, dtype), _cast(plant, dtype)
+def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
+    """The scan's step, and the two pieces the final sample reuses: the closed-loop field
+    ``f`` and the sampled ``actuation``. Unbatched."""
     n, dt = config.n_steps, config.dt
     sampled = config.control == "sampled"
-    refs = reference_grid(config, dtype)
-    at = lambda sl: jax.tree.map(lambda a: a[sl], refs)  # noqa: E731
-    ref_full, ref_half = at(slice(0, None, 2)), at(slice(1, None, 2))
-    gp = gust_params(wind, dt, dtype)
-    g0 = gust_initial(gp)
-    x0, delta0 = start_state(at(0), gp.mean + g0, gains, config, dtype, plant)
 
     def f(x, r, w, hold):
         return field(x, r, w, gains, nominal, plant, delta0, config, hold)
@@ -156,11 +147,12 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
         out = (x, w0, sig) if record else None
         return (x1, g1, dead1, dead_at, buf1, stats), out
 
-    def block(carry, inp):
-        c, xs_block = inp
-        return jax.lax.scan(step, carry, (xs_block, gust_noise_block(gp, c)))
+    return step, f, actuation
 
-    # per-step inputs, padded to whole noise blocks and shaped (blocks, NOISE_BLOCK, ...)
+
+def _scan_inputs(at, ref_half, n):
+    """Per-step inputs (k, r_k, r_k+1/2, r_k+1), padded to whole noise blocks and shaped
+    (blocks, NOISE_BLOCK, ...); padded steps carry k = n (no step)."""
     n_blocks = -(-n // NOISE_BLOCK)
     pad = n_blocks * NOISE_BLOCK - n
     xs = (jnp.arange(n), at(slice(0, -1, 2)), ref_half, at(slice(2, None, 2)))
@@ -170,20 +162,43 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
         ),
         xs,
     )
-    xs = (xs[0].at[-1, NOISE_BLOCK - pad :].set(n) if pad else xs[0], *xs[1:])
-    steps = config.delay_steps if sampled else 0
+    return (xs[0].at[-1, NOISE_BLOCK - pad :].set(n) if pad else xs[0], *xs[1:])
+
+
+def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physical, record):
+    """The scan. Returns (costs, diverged_step, outputs or None). Unbatched.
+
+    ``nominal``: the vehicle the controller knows; ``plant``: the one flown."""
+    dtype = _dtype_of(gains)
+    gains, nominal, plant = _cast(gains, dtype), _cast(nominal, dtype), _cast(plant, dtype)
+    n = config.n_steps
+    sampled = config.control == "sampled"
+    refs = reference_grid(config, dtype)
+    at = lambda sl: jax.tree.map(lambda a: a[sl], refs)  # noqa: E731
+    ref_full, ref_half = at(slice(0, None, 2)), at(slice(1, None, 2))
+    gp = gust_params(wind, dt=config.dt, dtype=dtype)
+    g0 = gust_initial(gp)
+    x0, delta0 = start_state(at(0), gp.mean + g0, gains, config, dtype, plant)
+    step, f, actuation = _step_function(gains, config, nominal, plant, delta0, gp, record)
+
+    def block(carry, inp):
+        c, xs_block = inp
+        return jax.lax.scan(step, carry, (xs_block, gust_noise_block(gp, c)))
+
+    xs = _scan_inputs(at, ref_half, n)
     buf0 = None
     if sampled:
         u_0 = control_demand(x0, at(0), gp.mean + g0, gains, nominal, delta0, config)
-        buf0 = delay_init(u_0, steps)
+        buf0 = delay_init(u_0, config.delay_steps)
     theta0 = kinematics(split(x0, config).vehicle, gp.mean + g0, config).att[1]
     carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1), buf0, stats_init(theta0))
     (xn, gn, dead, dead_at, buf_n, stats), outs = jax.lax.scan(
-        block, carry0, (jnp.arange(n_blocks), xs)
+        block, carry0, (jnp.arange(xs[0].shape[0]), xs)
     )
     costs = final_costs(split(xn, config).cost, dead, stats, config)
     if not record:
         return costs, dead_at, None
+    # the series of steps 0..N-1, then the sample at t_N
     outs = jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:])[:n], outs)
     wn = gp.mean + gn
     u_n, u_mix, _ = actuation(xn, jnp.asarray(n), buf_n, at(-1), wn)

@@ -30,7 +30,6 @@ def run(args) -> None:
     import jax
 
     import jaxquad as jq
-    from jaxquad._io import config_settings
 
     check_seed(args.seed)
     check_plot(args.plot)
@@ -39,9 +38,24 @@ def run(args) -> None:
     wind = jq.Wind.create(args.wind_speed, args.wind_direction, args.turbulence, seed=args.seed)
     t0 = time.perf_counter()
     tr = jax.block_until_ready(jq.rollout(gains, cfg, wind))
-    wall = time.perf_counter() - t0
+    out = _result(tr, args, cfg, gains, time.perf_counter() - t0)
+    if args.plot:
+        from jaxquad import plots
+
+        title = f"law {args.law}, W = {args.wind_speed:g} m/s, ISE = {out['ise']:.4g} m^2"
+        plots.flight_figure([("flown", tr)], title, args.plot)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        _print_summary(out, args, cfg)
+
+
+def _result(tr, args, cfg, gains, wall) -> dict:
+    """The flight's costs and settings as one JSON-able dict."""
+    from jaxquad._io import config_settings
+
     diverged = bool(tr.diverged)
-    out = {
+    return {
         **{k: float(getattr(tr, k)) for k in ("ise", "ise_planar", "ise_heading")},
         "diverged": diverged,
         "diverged_at": float(tr.diverged_at) if diverged else None,
@@ -59,14 +73,10 @@ def run(args) -> None:
         },
         "wall_seconds": wall,
     }  # fmt: skip
-    if args.plot:
-        from jaxquad import plots
 
-        title = f"law {args.law}, W = {args.wind_speed:g} m/s, ISE = {out['ise']:.4g} m^2"
-        plots.flight_figure([("flown", tr)], title, args.plot)
-    if args.json:
-        print(json.dumps(out))
-        return
+
+def _print_summary(out, args, cfg) -> None:
+    diverged = out["diverged"]
     print(
         f"law {args.law}, {args.scenario} scenario, on {cfg.plant} plant, {cfg.path} path, "
         f"{cfg.duration:g} s at dt = {cfg.dt:g} s, wind {args.wind_speed:g} m/s "
@@ -85,5 +95,5 @@ def run(args) -> None:
         )
     print(
         f"peak pitch {out['peak_pitch']:.4g} rad, rotor saturation {100 * out['saturation']:.3g}% "
-        f"of steps, effort {out['effort']:.4g}; {wall:.2f} s wall incl. compile"
+        f"of steps, effort {out['effort']:.4g}; {out['wall_seconds']:.2f} s wall incl. compile"
     )
