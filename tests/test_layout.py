@@ -43,21 +43,24 @@ def test_no_library_module_switches_x64():
     assert switching == []
 
 
+def _printed(code):
+    """What a fresh Python process prints, as words."""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.split()
+
+
 def test_importing_the_library_changes_no_jax_setting():
     code = (
         "import jax, jaxquad, jaxquad.tuning, jaxquad.reproduce, jaxquad.robustness, "
         "jaxquad.plots; print(jax.config.jax_enable_x64, jax.device_count())"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["False", "1"]
+    assert _printed(code) == ["False", "1"]
 
 
 def test_use_cpu_cores_gives_one_device_per_core():
     code = "import jax, jaxquad as jq; n = jq.use_cpu_cores(2); print(n, jax.device_count())"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["2", "2"]
+    assert _printed(code) == ["2", "2"]
 
 
 def test_files_and_functions_are_small():

@@ -44,6 +44,17 @@ CONFIG_FLAGS = (
 )  # fmt: skip
 
 
+LAWS = {"1": [1], "2": [2], "both": [1, 2]}
+
+
+def add_batch_flags(p) -> None:
+    """The wind batch of evaluate and robustness: laws, mean speeds x gust seeds, I_h."""
+    p.add_argument("--law", choices=tuple(LAWS), default="both", help="1, 2 or both")
+    p.add_argument("--wind-speeds", default="0,1,5,10", help="comma-separated mean speeds [m/s]")
+    p.add_argument("--seeds", default="0-15", help="gust seeds, e.g. 0-15 or 0,3,7")
+    p.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
+
+
 def add_scenario_flags(p, gains=True) -> None:
     """The Config flags (defaults: the scenario's, docs/model.md §11 and §21), gains, x64."""
     g = p.add_argument_group("scenario (Config fields; a flag left out keeps the scenario's)")

@@ -4,17 +4,20 @@ from __future__ import annotations
 
 import json
 
-from jaxquad.cli._common import add_scenario_flags, config_from, load_gains, parse_list, parse_seeds
-
-LAWS = {"1": [1], "2": [2], "both": [1, 2]}
+from jaxquad.cli._common import (
+    LAWS,
+    add_batch_flags,
+    add_scenario_flags,
+    config_from,
+    load_gains,
+    parse_list,
+    parse_seeds,
+)
 
 
 def register(sub) -> None:
     e = sub.add_parser("evaluate", help="evaluate a gain set on a wind batch")
-    e.add_argument("--law", choices=tuple(LAWS), default="both", help="1, 2 or both")
-    e.add_argument("--wind-speeds", default="0,1,5,10", help="comma-separated mean speeds [m/s]")
-    e.add_argument("--seeds", default="0-15", help="gust seeds, e.g. 0-15 or 0,3,7")
-    e.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
+    add_batch_flags(e)
     e.add_argument("--json", action="store_true", help="print one JSON list of rows")
     add_scenario_flags(e)
     e.set_defaults(func=run)

@@ -5,14 +5,15 @@ from __future__ import annotations
 import json
 
 from jaxquad.cli._common import (
+    LAWS,
     UsageError,
+    add_batch_flags,
     add_scenario_flags,
     config_from,
     load_gains,
     parse_list,
     parse_seeds,
 )
-from jaxquad.cli.evaluate import LAWS
 
 
 def register(sub) -> None:
@@ -23,10 +24,7 @@ def register(sub) -> None:
         "and the plant corners mass x {0.8, 1.2}, drag x {0.6, 1.6} (the controller keeps the "
         "nominal model), over every wind speed x gust seed (docs/model.md §20).",
     )
-    r.add_argument("--law", choices=tuple(LAWS), default="both", help="1, 2 or both")
-    r.add_argument("--wind-speeds", default="0,1,5,10", help="comma-separated mean speeds [m/s]")
-    r.add_argument("--seeds", default="0-15", help="gust seeds, e.g. 0-15")
-    r.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
+    add_batch_flags(r)
     r.add_argument("--json", action="store_true", help="one JSON list, one object per law")
     add_scenario_flags(r)
     r.set_defaults(func=run)
