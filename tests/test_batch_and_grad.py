@@ -129,3 +129,20 @@ def test_rigid_body_diverges_on_default_path_but_flies_gentle_turns():
     tr = jq.rollout(GAINS, gentle)
     assert not bool(tr.diverged) and float(tr.ise) < 1.0
     assert np.abs(np.asarray(tr.attitude[:, 0])).max() < 1e-6  # roll held at zero
+
+
+def test_chunked_evaluation_equals_one_pass_bitwise():
+    """Flying a batch in chunks (lax.map over passes of ``chunk`` flights, the last one
+    padded) gives bitwise the costs of one pass: for one gain set, a population, and one
+    plant per flight."""
+    winds = jq.wind_batch([1.0, 5.0], [0, 1, 2])  # 6 flights: chunks of 4 = 4 + 2 (padded)
+    pop = jax.tree.map(lambda a: jnp.stack([a, 1.1 * a]), GAINS)
+    plants = jq.scaled_physical(CFG1.physical(), jnp.linspace(0.9, 1.1, 6), 1.0)
+    for gains, phys in ((GAINS, None), (pop, None), (GAINS, plants)):
+        whole = jq.evaluate(gains, CFG1, winds, phys)
+        parts = jq.evaluate(gains, CFG1, winds, phys, chunk=4)
+        assert whole.ise.shape == parts.ise.shape
+        for a, b in zip(whole, parts, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(ValueError, match="evaluate: chunk must be a positive integer"):
+        jq.evaluate(GAINS, CFG1, winds, chunk=0)

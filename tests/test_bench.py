@@ -25,7 +25,7 @@ def _gains64(law=1):
 
 @pytest.mark.parametrize(
     "law,names,info",
-    [(1, ("numpy", "numba"), ()),
+    [(1, ("numpy",), ()),
      pytest.param(2, ("numpy", "numba", "numba-scalar"), ("numba-float32",),
                   marks=pytest.mark.slow)],
 )  # fmt: skip

@@ -125,8 +125,8 @@ def test_paper_law2_diverges_over_full_horizon_but_law1_flies():
     """docs/model.md §5: with the paper's gains law 2 diverges, law 1 flies (calm air)."""
     dt, dur = 0.01, 30.0
     wind = const_wind((0.0, 0.0, 0.0), n=round(dur / dt))
-    assert peers.numpy_evaluate(PAPER, wind, law=2, dt=dt, duration=dur)["diverged"][0]
-    r1 = peers.numpy_evaluate(PAPER, wind, law=1, dt=dt, duration=dur)
+    assert peers.numba_scalar_evaluate(PAPER, wind, law=2, dt=dt, duration=dur)["diverged"][0]
+    r1 = peers.numba_scalar_evaluate(PAPER, wind, law=1, dt=dt, duration=dur)
     assert not r1["diverged"][0] and r1["ise"][0] < 0.01
 
 

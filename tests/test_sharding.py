@@ -11,14 +11,14 @@ SCRIPT = r"""
 import json, jax, jax.numpy as jnp
 jax.config.update("jax_enable_x64", True)
 import jaxquad as jq
-from jaxquad._rollout import batch_mesh
+from jaxquad._evaluate import batch_mesh
 cfg = jq.Config(duration=1.0, dt=0.01)
 winds = jq.wind_batch([1.0, 5.0], [0, 1, 2], turbulence=0.2)   # 6 flights
 odd = jq.wind_batch([5.0], [0, 1, 2])                            # 3 flights: padded
 gains = jq.Gains.paper()
 c = jq.evaluate(gains, cfg, winds)
-shards = [s.data.shape for s in jq._rollout._evaluate_jit(
-    gains, cfg, jq._rollout._pad_to_devices(winds, 6), cfg.physical(), cfg.physical()
+shards = [s.data.shape for s in jq._evaluate._evaluate_jit(
+    gains, cfg, jq._evaluate._pad_to_devices(winds, 6), cfg.physical(), cfg.physical()
     ).ise.addressable_shards]
 plants = jq.scaled_physical(cfg.physical(), jnp.linspace(0.8, 1.2, 3), jnp.linspace(0.6, 1.6, 3))
 grad = jax.grad(lambda g: jq.evaluate(g, cfg, winds).ise.mean())(gains)

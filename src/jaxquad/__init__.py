@@ -18,7 +18,8 @@ Where each equation lives:
     _dynamics.py    nonholonomic (22-26) and rigid-body (20-21) plants, hover/trim start
     _closed_loop.py the one vector field
     _cost.py        ISE (eq. 42) and divergence
-    _rollout.py     RK4 scan, rollout, evaluate
+    _rollout.py     RK4 scan, rollout
+    _evaluate.py    evaluate: batches, sharding across devices, chunks
 
 Above the core: ``_ga.py`` (the genetic algorithm, ask/tell), ``_io.py`` (files),
 ``_devices.py`` (``use_cpu_cores``), ``plots.py`` (every figure), ``robustness.py``,
@@ -30,9 +31,10 @@ from jaxquad._closed_loop import initial_state, state_size, vector_field
 from jaxquad._config import Config, Physical, scaled_physical
 from jaxquad._cost import Costs
 from jaxquad._devices import use_cpu_cores
+from jaxquad._evaluate import evaluate
 from jaxquad._gains import Gains
 from jaxquad._paths import RefSample, reference, waypoint_path
-from jaxquad._rollout import Trajectory, evaluate, reference_grid, rollout
+from jaxquad._rollout import Trajectory, reference_grid, rollout
 from jaxquad._wind import Wind, wind_batch, wind_grid
 
 __all__ = [

@@ -1,8 +1,8 @@
 """Fixed-step RK4 rollout of the closed loop in one ``jax.lax.scan`` (docs/model.md §10).
 
 :func:`rollout` flies one wind realisation and returns its time series and costs;
-:func:`evaluate` returns the costs only, for a batch of winds (and optionally a batch of
-gain sets), ``vmap``-ed at this edge over the unbatched step. Both are jit-compiled once
+:func:`jaxquad.evaluate` (``_evaluate.py``) returns the costs only, for a batch of winds,
+``vmap``-ed at that edge over the unbatched scan of this module. Both are jit-compiled once
 per ``Config`` (a static pytree), shape and dtype, and differentiable in the gains; the
 scan step is wrapped in ``jax.checkpoint`` so reverse-mode memory stays bounded.
 
@@ -14,18 +14,16 @@ in the dtype of the gains (float32 or float64); the library never switches x64 o
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jax.sharding import AxisType, PartitionSpec
 
 from jaxquad._actuators import delay_init, delay_push, effort_integrand, saturated
 from jaxquad._closed_loop import actuator_input, control_demand, field, split, start_state
 from jaxquad._config import Config, Physical
-from jaxquad._cost import Costs, final_costs, is_healthy, stats_init, stats_update
+from jaxquad._cost import final_costs, is_healthy, stats_init, stats_update
 from jaxquad._dynamics import kinematics
 from jaxquad._gains import Gains, check_gains
 from jaxquad._guidance import wrap
@@ -261,6 +259,22 @@ def _check_inputs(gains, config, wind):
     return shapes.pop(), check_wind(wind)
 
 
+def _check_plant(plant: Physical, wshape) -> bool:
+    """Validate a plant's leaves: scalars (one plant) or the wind batch's shape (one per
+    flight). Returns whether it is batched."""
+    if not isinstance(plant, Physical):
+        raise ValueError(f"phys: expected a jaxquad.Physical, got {type(plant).__name__}")
+    shapes = {jnp.shape(v) for v in plant}
+    if shapes == {()}:
+        return False
+    if shapes == {tuple(wshape)} and wshape != ():
+        return True
+    raise ValueError(
+        f"phys: every field must be a scalar or have the wind batch's shape {tuple(wshape)}, "
+        f"got shapes {sorted(shapes)}"
+    )
+
+
 def rollout(gains: Gains, config: Config, wind: Wind | None = None, phys: Physical | None = None):
     """Fly one flight: scalar ``gains``, one unbatched ``wind`` (default: calm air).
 
@@ -279,96 +293,3 @@ def rollout(gains: Gains, config: Config, wind: Wind | None = None, phys: Physic
     plant = config.plant_physical(phys, dtype)
     _check_plant(plant, ())
     return _rollout_jit(gains, config, wind, config.physical(dtype), plant)
-
-
-def _check_plant(plant: Physical, wshape) -> bool:
-    """Validate a plant's leaves: scalars (one plant) or the wind batch's shape (one per
-    flight). Returns whether it is batched."""
-    if not isinstance(plant, Physical):
-        raise ValueError(f"phys: expected a jaxquad.Physical, got {type(plant).__name__}")
-    shapes = {jnp.shape(v) for v in plant}
-    if shapes == {()}:
-        return False
-    if shapes == {tuple(wshape)} and wshape != ():
-        return True
-    raise ValueError(
-        f"phys: every field must be a scalar or have the wind batch's shape {tuple(wshape)}, "
-        f"got shapes {sorted(shapes)}"
-    )
-
-
-@functools.cache
-def batch_mesh():
-    """A one-axis mesh ("batch") over all devices (None on one device)."""
-    if jax.device_count() == 1:
-        return None
-    return jax.make_mesh((jax.device_count(),), ("batch",), axis_types=(AxisType.Auto,))
-
-
-@jax.jit
-def _evaluate_jit(gains, config, winds, nominal, plant):
-    plant_axis = 0 if jnp.ndim(plant.mass) > 0 else None
-
-    def one(g, w, p):
-        return _simulate(g, config, w, nominal, p, record=False)[0]
-
-    def local(gains, winds, plant):
-        over_winds = jax.vmap(one, in_axes=(None, 0, plant_axis))
-        if jnp.ndim(gains.lambda_v) == 0:
-            return over_winds(gains, winds, plant)
-        return jax.vmap(over_winds, in_axes=(0, None, None))(gains, winds, plant)
-
-    mesh = batch_mesh()
-    if mesh is None or winds.speed.shape[0] < jax.device_count():
-        return local(gains, winds, plant)
-    # each device flies its slice of the winds (and plants); gains are replicated
-    w_axis = PartitionSpec("batch")
-    p_axis = w_axis if plant_axis == 0 else PartitionSpec()
-    out_axis = (
-        PartitionSpec("batch") if jnp.ndim(gains.lambda_v) == 0 else PartitionSpec(None, "batch")
-    )
-    sharded = jax.shard_map(
-        local, mesh=mesh, in_specs=(PartitionSpec(), w_axis, p_axis), out_specs=out_axis,
-        check_vma=False,
-    )  # fmt: skip
-    return sharded(gains, winds, plant)
-
-
-def _pad_to_devices(tree, n):
-    """Repeat the last flight so a flat batch of n divides evenly across devices (a
-    batch smaller than the device count stays on one device)."""
-    pad = -n % jax.device_count()
-    if pad == 0 or n < jax.device_count():
-        return tree
-    return jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), tree)
-
-
-def evaluate(gains: Gains, config: Config, winds: Wind, phys: Physical | None = None) -> Costs:
-    """Costs of every flight of a batch, without time series.
-
-    ``winds``: a :class:`Wind` whose leaves carry batch axes L (e.g. from
-    :func:`jaxquad.wind_batch`); ``gains``: scalar leaves, or leaves with common batch
-    axes G (every gain set flies every wind, with the same gusts). ``phys``: the plant,
-    scalar leaves (one plant for every flight) or leaves of shape L (one plant per
-    flight, e.g. from :func:`jaxquad.scaled_physical`); the controller always uses the
-    Config's nominal vehicle (docs/model.md §15). Returns :class:`Costs` with leading
-    axes G + L. Differentiable in the gains; safe under ``vmap`` and ``grad`` (the input
-    checks skip traced values). With more than one device the wind batch is sharded
-    across ``jax.devices()`` automatically.
-    """
-    gshape, wshape = _check_inputs(gains, config, winds)
-    dtype = _dtype_of(gains)
-    plant = config.plant_physical(phys, dtype)
-    batched = _check_plant(plant, wshape)
-
-    def flat(a):
-        return jnp.reshape(a, (-1, *jnp.shape(a)[len(wshape) :]))
-
-    flat_w = jax.tree.map(flat, winds)
-    n_w = jnp.shape(flat_w.speed)[0]
-    flat_w = _pad_to_devices(flat_w, n_w)
-    if batched:
-        plant = _pad_to_devices(jax.tree.map(flat, plant), n_w)
-    flat_g = gains if gshape == () else jax.tree.map(lambda a: jnp.reshape(a, (-1,)), gains)
-    costs = _evaluate_jit(flat_g, config, flat_w, config.physical(dtype), plant)
-    return jax.tree.map(lambda a: jnp.reshape(a[..., :n_w], (*gshape, *wshape)), costs)

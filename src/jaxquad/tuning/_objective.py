@@ -17,7 +17,7 @@ import numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
 
 import jaxquad as jq
-from jaxquad._rollout import batch_mesh
+from jaxquad._evaluate import batch_mesh
 from jaxquad.tuning._genome import gains_to_genome, genome_to_gains
 from jaxquad.tuning._job import Job
 

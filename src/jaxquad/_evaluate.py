@@ -1,0 +1,134 @@
+"""Batched evaluation (docs/model.md §10): the costs of a batch of winds (and optionally
+of gain sets and plants), ``vmap``-ed at this edge over the unbatched scan of
+:mod:`jaxquad._rollout`, sharded across devices with ``shard_map`` and flown in chunks of
+at most ``CHUNK`` flights per device."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+from jax.sharding import AxisType, PartitionSpec
+
+from jaxquad._config import Config, Physical
+from jaxquad._cost import Costs
+from jaxquad._gains import Gains
+from jaxquad._rollout import _check_inputs, _check_plant, _dtype_of, _simulate
+from jaxquad._wind import Wind
+
+
+@functools.cache
+def batch_mesh():
+    """A one-axis mesh ("batch") over all devices (None on one device)."""
+    if jax.device_count() == 1:
+        return None
+    return jax.make_mesh((jax.device_count(),), ("batch",), axis_types=(AxisType.Auto,))
+
+
+CHUNK = 1024  # flights per device and per pass: a batch beyond this is flown in chunks
+
+
+def _chunked(over_winds, chunk: int, plant_axis):
+    """``over_winds`` over the flat wind axis in chunks of ``chunk`` flights (``lax.map``),
+    so a large batch keeps the throughput of one whose working set fits in cache. The
+    last chunk is padded with copies of the last flight; each flight's arithmetic is the
+    same, so the results are bitwise those of one pass."""
+
+    def run(gains, winds, plant):
+        n = winds.speed.shape[0]
+        if n <= chunk:
+            return over_winds(gains, winds, plant)
+        n_chunks = -(-n // chunk)
+
+        def blocks(a):
+            a = jnp.concatenate([a, jnp.repeat(a[-1:], n_chunks * chunk - n, axis=0)])
+            return a.reshape(n_chunks, chunk, *a.shape[1:])
+
+        plants = jax.tree.map(blocks, plant) if plant_axis == 0 else None
+        out = jax.lax.map(
+            lambda wp: over_winds(gains, wp[0], plant if wp[1] is None else wp[1]),
+            (jax.tree.map(blocks, winds), plants),
+        )
+        # (chunks, [G,] chunk) -> ([G,] chunks * chunk)[..., :n]
+        lead = jnp.ndim(gains.lambda_v)
+        return jax.tree.map(
+            lambda a: jnp.moveaxis(a, 0, lead).reshape(*a.shape[1 : 1 + lead], -1)[..., :n], out
+        )
+
+    return run
+
+
+@functools.partial(jax.jit, static_argnames="chunk")
+def _evaluate_jit(gains, config, winds, nominal, plant, chunk=CHUNK):
+    plant_axis = 0 if jnp.ndim(plant.mass) > 0 else None
+
+    def one(g, w, p):
+        return _simulate(g, config, w, nominal, p, record=False)[0]
+
+    def over_winds(gains, winds, plant):
+        each = jax.vmap(one, in_axes=(None, 0, plant_axis))
+        if jnp.ndim(gains.lambda_v) == 0:
+            return each(gains, winds, plant)
+        return jax.vmap(each, in_axes=(0, None, None))(gains, winds, plant)
+
+    local = _chunked(over_winds, chunk, plant_axis)
+    mesh = batch_mesh()
+    if mesh is None or winds.speed.shape[0] < jax.device_count():
+        return local(gains, winds, plant)
+    # each device flies its slice of the winds (and plants) in chunks; gains are replicated
+    w_axis = PartitionSpec("batch")
+    p_axis = w_axis if plant_axis == 0 else PartitionSpec()
+    out_axis = (
+        PartitionSpec("batch") if jnp.ndim(gains.lambda_v) == 0 else PartitionSpec(None, "batch")
+    )
+    sharded = jax.shard_map(
+        local, mesh=mesh, in_specs=(PartitionSpec(), w_axis, p_axis), out_specs=out_axis,
+        check_vma=False,
+    )  # fmt: skip
+    return sharded(gains, winds, plant)
+
+
+def _pad_to_devices(tree, n):
+    """Repeat the last flight so a flat batch of n divides evenly across devices (a
+    batch smaller than the device count stays on one device)."""
+    pad = -n % jax.device_count()
+    if pad == 0 or n < jax.device_count():
+        return tree
+    return jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]), tree)
+
+
+def evaluate(
+    gains: Gains, config: Config, winds: Wind, phys: Physical | None = None, *, chunk: int = CHUNK
+) -> Costs:
+    """Costs of every flight of a batch, without time series.
+
+    ``winds``: a :class:`Wind` whose leaves carry batch axes L (e.g. from
+    :func:`jaxquad.wind_batch`); ``gains``: scalar leaves, or leaves with common batch
+    axes G (every gain set flies every wind, with the same gusts). ``phys``: the plant,
+    scalar leaves (one plant for every flight) or leaves of shape L (one plant per
+    flight, e.g. from :func:`jaxquad.scaled_physical`); the controller always uses the
+    Config's nominal vehicle (docs/model.md §15). Returns :class:`Costs` with leading
+    axes G + L. Differentiable in the gains; safe under ``vmap`` and ``grad`` (the input
+    checks skip traced values). With more than one device the wind batch is sharded
+    across ``jax.devices()`` automatically; each device flies its share in passes of at
+    most ``chunk`` flights (bitwise the same costs, a throughput setting only).
+    """
+    gshape, wshape = _check_inputs(gains, config, winds)
+    dtype = _dtype_of(gains)
+    plant = config.plant_physical(phys, dtype)
+    batched = _check_plant(plant, wshape)
+
+    def flat(a):
+        return jnp.reshape(a, (-1, *jnp.shape(a)[len(wshape) :]))
+
+    flat_w = jax.tree.map(flat, winds)
+    n_w = jnp.shape(flat_w.speed)[0]
+    flat_w = _pad_to_devices(flat_w, n_w)
+    if batched:
+        plant = _pad_to_devices(jax.tree.map(flat, plant), n_w)
+    flat_g = gains if gshape == () else jax.tree.map(lambda a: jnp.reshape(a, (-1,)), gains)
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"evaluate: chunk must be a positive integer, got {chunk!r}")
+    costs = _evaluate_jit(flat_g, config, flat_w, config.physical(dtype), plant, chunk=chunk)
+    return jax.tree.map(lambda a: jnp.reshape(a[..., :n_w], (*gshape, *wshape)), costs)
