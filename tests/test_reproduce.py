@@ -26,7 +26,7 @@ from jaxquad.reproduce._flight_tables import flight_markdown
 from jaxquad.reproduce._rows import rows_of
 
 TUNED = {"lambda_v": 5.0, "alpha_v": 5.0, "mu_v": 3.0, "lam": 30.0, "k_v": 7.0, "k_q": 3.0}
-# the paper's gains with mu_v = 3.13 (flight-scenario spec section 9: flies law 2 up to W = 5)
+# the paper's gains with mu_v = 3.13 (docs/model.md §9: flies law 2 up to W = 5)
 FLIGHT_TUNED = {"lambda_v": 5.0, "alpha_v": 5.0, "mu_v": 3.13, "lam": 30.0, "k_v": 7.0, "k_q": 3.0}
 HISTORY = (
     "generation,best,median,worst_finite,frac_diverged,best_so_far,seconds\n"
@@ -276,7 +276,7 @@ def test_diverged_seeds_are_counted_not_averaged(quick):
         assert r["ise_mean"] is None or r["ise_mean"] < penalty
         if r["n_diverged"] == r["n_seeds"]:
             assert r["ise_mean"] is None
-    # the paper's law-2 gains diverge on the default path (spec section 5), and so does
+    # the paper's law-2 gains diverge on the default path (docs/model.md §22), and so does
     # the rigid-body plant: every seed is counted, none averaged
     law2 = [r for r in rows if (r["variant"], r["gains"], r["law"]) == ("default", "paper", 2)]
     assert all(r["n_diverged"] == r["n_seeds"] > 0 and r["ise_mean"] is None for r in law2)

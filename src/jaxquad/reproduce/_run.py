@@ -128,7 +128,7 @@ def run(
     """Regenerate Table II, the figures and run.json into ``out``; returns run.json's dict.
 
     Needs float64 (``jax_enable_x64`` on; a ValueError otherwise). ``out``: default
-    ``results``; under ``quick`` (2 seeds, 15 s flights, the issue's variants: a smoke
+    ``results``; under ``quick`` (2 seeds, 15 s flights, the quick variants: a smoke
     check, marked in every output) a new temporary folder, and never a folder holding a
     full reproduction. ``tuning_dir``: the tuning job's outputs (default
     ``results/tuning/paper``); where they are missing, or with ``retune``, the tuning job

@@ -58,7 +58,7 @@ def _header(meta) -> list[str]:
     if meta["quick"]:
         lines += [
             f"> **QUICK SMOKE RUN** (`--quick`): {n} gust seeds, {meta['duration']:g} s flights, "
-            "the issue's variants only. These numbers only check the pipeline; they are not "
+            "the quick variants only. These numbers only check the pipeline; they are not "
             "the reproduction.",
             "",
         ]

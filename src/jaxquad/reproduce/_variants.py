@@ -162,7 +162,8 @@ VARIANTS = (
         (("plant", "rigid-body"), ("drag_y", 3.0)),
     ),
 )
-# --quick flies the variants the issue names (the extras add compile time, not checks).
+# --quick flies the model options that change the loop most (the paper-form I&I, the air-relative
+# wind, the rigid body); the other variants add compile time, not checks.
 QUICK_VARIANTS = ("ii-paper-form", "air-relative", "rigid-body", "rigid-body-gentle")
 
 
