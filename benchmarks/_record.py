@@ -20,7 +20,8 @@ NOTES = [
     "jaxquad.evaluate; compile_s = warm-up seconds - median",
     "peers run on the wind grid jaxquad flies (jaxquad.wind_grid, float64; the numba peer "
     "also in float32); NumPy and numba are timed on the same batches, solve_ivp per rollout "
-    "at batch 1; 'numba' is the fast peer (SIMD across flights), 'numba-scalar' the naive one",
+    "at batch 1; 'numba' is the fast peer (SIMD across flights; it gets the grid time-major, "
+    "(N + 1, 3, B), converted before timing), 'numba-scalar' the naive one",
     "ratio = jaxquad steps_per_s / peer steps_per_s (> 1: jaxquad faster), against the "
     "peer's row of the same dtype where it has one, else its float64 row",
     "gradient memory: XLA memory_analysis() of the compiled function "

@@ -2,18 +2,20 @@
 written so that LLVM vectorises it across flights.
 
 - Structure of arrays: a chunk of ``chunk`` flights keeps its state as 20 rows of ``chunk``
-  numbers (flat, row r of flight j at ``r * chunk + j``), and every loop runs over the
-  flights of the chunk innermost and contiguously, so each statement becomes a SIMD
-  instruction over 4-16 flights.
-- ``prange`` over the chunks; each chunk flies the whole horizon on one thread, in scratch
-  arrays allocated once per chunk: nothing is allocated inside the time loop.
+  numbers (row r of flight j at ``r * chunk + j`` of one flat scratch array, with the
+  stage input, the stage derivative, the RK4 sum and the wind as further rows), and every
+  loop runs over the chunk's flights innermost and contiguously, at fixed offsets in that
+  one array, so LLVM sees no aliasing and each statement becomes a SIMD instruction over
+  several flights (4 in float64, 8 in float32 with 256-bit vectors).
+- ``prange`` over the chunks; each chunk flies the whole horizon on one thread in its
+  scratch array, allocated once: nothing is allocated inside the time loop.
 - sin, cos and atan2 are the branch-free versions of :mod:`benchmarks.peers._vecmath`
   (libm calls would stop the vectoriser); ``fastmath`` is off, so LLVM keeps IEEE order.
 - One source for float32 and float64: the kernel is built per dtype with every constant
   cast to it, and runs in the dtype of the wind it is given.
 - The default loop exactly: gusty wind on the grid (time-major ``(N + 1, 3, B)``), RK4
-  with the core's stage order (docs/model.md §10), the divergence test and freeze of
-  docs/model.md §8 after every step, the penalties of :func:`_common.results`.
+  with the core's stage order and sums (docs/model.md §10), the divergence test and
+  freeze of docs/model.md §8 after every step, the penalties of ``_common.results``.
 
 The reference (helix) is tabulated once per call on the half-step grid t = j dt / 2, as the
 core does; a step reads three of its rows.
@@ -182,37 +184,56 @@ def _make_health(F, chunk: int):
     return health
 
 
+def _make_sums(F, chunk: int):
+    """The RK4 sums between stages on rows S, Y, K, A (docs/model.md §10, the core's
+    order): ``start(Z, a)``: A = K, Y = S + a K; ``add(Z, a)``: A = A + 2 K, Y = S + a K;
+    ``finish(Z, a)``: Y = S + a (A + K), the step's new state."""
+    S, Y, K, A, n, two = _S * chunk, _Y * chunk, _K * chunk, _A * chunk, _R * chunk, F(2)
+    jit = numba.njit(error_model="numpy", fastmath=False)
+
+    @jit
+    def start(Z, a):
+        for i in range(n):
+            Z[A + i] = Z[K + i]
+            Z[Y + i] = Z[S + i] + a * Z[K + i]
+
+    @jit
+    def add(Z, a):
+        for i in range(n):
+            Z[A + i] = Z[A + i] + two * Z[K + i]
+            Z[Y + i] = Z[S + i] + a * Z[K + i]
+
+    @jit
+    def finish(Z, a):
+        for i in range(n):
+            Z[Y + i] = Z[S + i] + a * (Z[A + i] + Z[K + i])
+
+    return start, add, finish
+
+
 def _make_step(F, law: int, chunk: int):
-    """``step(Z, alive, r0, rh, r1, g, h)``: one RK4 step of a chunk with the core's stage
-    order and sums (docs/model.md §10), then :func:`_make_health`'s test. ``r0, rh, r1``:
-    the reference at t_k, t_k + dt/2, t_k+1; ``h`` = (dt/2, dt, dt/6). Every loop runs over
-    the chunk's flights innermost, on the one array Z at fixed offsets, so LLVM sees no
-    aliasing and vectorises them all."""
+    """``step(Z, alive, r0, rh, r1, g, h)``: one RK4 step of a chunk (docs/model.md §10),
+    then :func:`_make_health`'s test. ``r0, rh, r1``: the reference at t_k, t_k + dt/2,
+    t_k+1; ``h`` = (dt/2, dt, dt/6). Every loop runs over the chunk's flights innermost, on
+    the one array Z at fixed offsets, so LLVM sees no aliasing and vectorises them all."""
     stage, copy_rows = _make_stage(F, law, chunk)
-    health, two = _make_health(F, chunk), F(2)
-    S, Y, K, A, n = _S * chunk, _Y * chunk, _K * chunk, _A * chunk, _R * chunk
+    start, add, finish = _make_sums(F, chunk)
+    health = _make_health(F, chunk)
 
     @numba.njit(error_model="numpy", fastmath=False)
     def step(Z, alive, r0, rh, r1, g, h):
         copy_rows(Z, _Y, _S, _R)
         copy_rows(Z, _WS, _W, 3)  # w_k
         stage(Z, r0, g)  # k1
-        for i in range(n):
-            Z[A + i] = Z[K + i]
-            Z[Y + i] = Z[S + i] + h[0] * Z[K + i]
+        start(Z, h[0])
         copy_rows(Z, _WS, _W + 3, 3)  # (w_k + w_k+1) / 2
         stage(Z, rh, g)  # k2
-        for i in range(n):
-            Z[A + i] = Z[A + i] + two * Z[K + i]
-            Z[Y + i] = Z[S + i] + h[0] * Z[K + i]
+        add(Z, h[0])
         stage(Z, rh, g)  # k3
-        for i in range(n):
-            Z[A + i] = Z[A + i] + two * Z[K + i]
-            Z[Y + i] = Z[S + i] + h[1] * Z[K + i]
+        add(Z, h[1])
         copy_rows(Z, _WS, _W + 6, 3)  # w_k+1
         stage(Z, r1, g)  # k4
-        for i in range(n):
-            Z[Y + i] = Z[S + i] + h[2] * (Z[A + i] + Z[K + i])
+        finish(Z, h[2])
         health(Z, alive, r1)
 
     return step
