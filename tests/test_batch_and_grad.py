@@ -47,6 +47,7 @@ def test_evaluate_equals_loop_of_rollouts():
         assert float(costs.ise_heading[i]) == pytest.approx(float(tr.ise_heading), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_batched_gains_and_vmap_agree():
     batch = jax.tree.map(lambda a: jnp.stack([a, 1.3 * a]), GAINS)
     both = jq.evaluate(batch, CFG1, WINDS)
@@ -59,6 +60,7 @@ def test_batched_gains_and_vmap_agree():
     assert jq.evaluate(GAINS, CFG1, w2).ise.shape == (2, 2)
 
 
+@pytest.mark.slow
 def test_mixed_healthy_and_diverged_batch():
     """A flight in a 300 m/s wind diverges; its neighbours keep their own values, and the
     batch gradient stays finite."""
@@ -110,6 +112,7 @@ def test_zero_velocity_command_is_nan_free():
     assert np.all(np.isfinite(np.asarray(jac)))
 
 
+@pytest.mark.slow
 def test_float32_keeps_its_dtype_and_agrees():
     g32 = jq.Gains.paper(jnp.float32)
     c32 = jq.evaluate(g32, CFG1, WINDS)
@@ -131,6 +134,7 @@ def test_rigid_body_diverges_on_default_path_but_flies_gentle_turns():
     assert np.abs(np.asarray(tr.attitude[:, 0])).max() < 1e-6  # roll held at zero
 
 
+@pytest.mark.slow
 def test_chunked_evaluation_equals_one_pass_bitwise():
     """Flying a batch in chunks (lax.map over passes of ``chunk`` flights, the last one
     padded) gives bitwise the costs of one pass: for one gain set, a population, and one

@@ -21,6 +21,7 @@ def _cli(*args, timeout=180, env=None):
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_simulate_json_equals_rollout(tmp_path):
     gains_file = tmp_path / "g.json"
     gains_file.write_text(json.dumps({**PAPER, "lam": 20.0, "k_v": 6.0}))
@@ -47,6 +48,7 @@ def test_simulate_human_summary():
     assert "law 2" in out.stdout and "ISE" in out.stdout
 
 
+@pytest.mark.slow
 def test_evaluate_json_rows():
     out = _cli(
         "evaluate", "--json", "--x64", "--law", "both", "--wind-speeds", "0,5", "--seeds", "0-2",

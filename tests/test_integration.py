@@ -50,6 +50,7 @@ def test_scan_matches_dop853(speed, direction):
     assert ise_scan == pytest.approx(ise_ref, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_dop853_near_zero_speed_command():
     """With 10 m/s along +Y (the default direction) the commanded velocity V_c passes within
     2 mm/s of zero near t = 1.5 s, where ||V_c|| has a corner of the spec's model: RK4 then

@@ -54,11 +54,13 @@ def test_paper_form_has_the_printed_cubic():
     [(YAW, [1.0, 16.0, 64.0]), (ALTITUDE, [1.0, 8.0, 16.0])],
     ids=["yaw", "altitude"],
 )
+@pytest.mark.slow
 def test_yaw_and_altitude_blocks(idx, poly):
     block = _block(_trim_jacobian("derived"), idx)
     np.testing.assert_allclose(np.poly(block), poly, rtol=1e-8, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_crosswind_steady_state_line_path():
     """Line path p_ref = (V t, 0, z0), constant crosswind w = (0, W, 0), air-relative
     coupling (p_dot = V_a h + w), turbulence off.

@@ -78,6 +78,7 @@ def test_constants_are_the_core_defaults():
     [(1, PAPER), pytest.param(2, LAW2_FLYING, marks=pytest.mark.slow),
      pytest.param(2, PAPER, marks=pytest.mark.slow)],
 )  # fmt: skip
+@pytest.mark.slow
 def test_peers_agree_with_each_other(law, gains):
     wind = ou_wind([0.0, 1.0, 5.0, 10.0], seed=law)
     wind = np.concatenate([wind, const_wind((0.0, 300.0, 300.0))])  # one diverging flight

@@ -71,6 +71,7 @@ def test_delay_margin_equals_brute_force():
     assert robustness.delay_margin(gains, DELAY_CFG, winds, MAX_DELAY) == expected
 
 
+@pytest.mark.slow
 def test_delay_margin_none_when_zero_delay_diverges_and_top_when_none_does():
     winds = _delay_winds()
     # a tilt limit below the gains' peak pitch (about 0.95 rad): diverged already at 0 ms
@@ -166,6 +167,7 @@ def _write_gains(tmp_path):
     return str(path)
 
 
+@pytest.mark.slow
 def test_cli_json_structure(tmp_path, capsys):
     args = [
         "robustness", "--json", "--x64", "--gains", _write_gains(tmp_path), "--law", "1",

@@ -230,13 +230,7 @@ def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
         error=kin.p - ref.p,
         heading_error=wrap(kin.att[:, 2] - ref.chi),
         wind=ws,
-        ise=costs.ise,
-        ise_planar=costs.ise_planar,
-        ise_heading=costs.ise_heading,
-        diverged=costs.diverged,
-        peak_pitch=costs.peak_pitch,
-        saturation=costs.saturation,
-        effort=costs.effort,
+        **costs._asdict(),
         diverged_at=jnp.where(dead_at >= 0, dead_at * jnp.asarray(config.dt, dtype), inf),
     )
 
