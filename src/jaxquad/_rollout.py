@@ -133,7 +133,8 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
         dead_at = jnp.where(dead1 & ~dead, k + 1, dead_at)
         x1 = jnp.where(dead1 | ~valid, x, x1)
         buf1 = jax.tree.map(lambda a, b: jnp.where(valid, a, b), buf1, buf)
-        theta1 = kinematics(split(x1, config).vehicle, w1, config).att[1]
+        # a frozen step keeps x, whose |theta| the peak already holds: no second kinematics
+        theta1 = jnp.where(dead1 | ~valid, jnp.zeros_like(kin.att[1]), kin.att[1])
         if sampled:
             sig = sig._replace(u=u_k)
         else:

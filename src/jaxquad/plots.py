@@ -2,7 +2,7 @@
 
 Every figure is titled, with units, and written atomically (:func:`save`). Flights:
 :func:`flight_figure`, :func:`errors_figure`, :func:`paths_figure`; curves:
-:func:`line_figure`, :func:`panels_figure` (:class:`Panel` axes, optional 3-D paths); a
+:func:`panels_figure` (:class:`Panel` axes, optional 3-D paths); a
 tuning job's :func:`convergence_figure`; :func:`add_caption` under any of them.
 """
 
@@ -140,12 +140,6 @@ def panels_figure(panels, title, path, caption=None, paths=None, size=None):
     if title:
         fig.suptitle(title)
     _finish(fig, path, caption)
-
-
-def line_figure(series, xlabel, ylabel, title, path, logy=False, caption=None):
-    """One axes of (label, x, y, style) series."""
-    panel = Panel(title, series, xlabel, ylabel, logy)
-    panels_figure([panel], None, path, caption, size=(7, 4.5))
 
 
 def convergence_figure(history, refine, path, title, ylabel, reference=None, caption=None):
