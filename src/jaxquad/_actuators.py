@@ -99,8 +99,8 @@ def effort_integrand(u, config):
     """sum_i ((T_c,i - m g / 4) / (m g / 4))^2 with T_c = M^-1 u unclipped (docs/model.md
     §18; the nominal hover share m g / 4)."""
     share = config.mass * config.gravity / 4
-    t = unmix(u, config)
-    return jnp.sum(((t - share) / share) ** 2)
+    r = ((unmix(u, config) - share) / share) ** 2
+    return r[0] + r[1] + r[2] + r[3]  # four adds, not a reduction: it fuses with its inputs
 
 
 def motor_lag(thrusts, commands, config):
