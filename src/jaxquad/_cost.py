@@ -58,7 +58,7 @@ def is_healthy(x, p, att, ref_p, config):
     e = p - ref_p
     return (
         jnp.all(jnp.isfinite(x))
-        & (e @ e <= config.max_position_error**2)
+        & (e[0] ** 2 + e[1] ** 2 + e[2] ** 2 <= config.max_position_error**2)
         & (jnp.abs(att[0]) <= config.max_tilt)
         & (jnp.abs(att[1]) <= config.max_tilt)
     )
