@@ -1,9 +1,12 @@
-"""Rollout-steps per second of ``jaxquad.evaluate`` for a few batch sizes (float32).
+"""Rollout-steps per second of ``jaxquad.evaluate`` for a few batch sizes, and optionally
+``jax.grad`` of the batch-mean ISE as a multiple of the forward pass.
 
 A small probe for before/after comparisons of the core (see compare_revisions.sh): it
-uses only the public API every revision has. Prints one line per batch size. The full
-benchmark, jaxquad against its NumPy, numba and SciPy peers, is ``python -m benchmarks.bench``
-(this checkout only); the fast numba peer alone is ``python -m benchmarks.numba_speed``.
+uses only the public API every revision has. Prints one line per measurement, each
+starting with a key (``batch B`` or ``grad B``) that compare_revisions.sh collects. The
+full benchmark, jaxquad against its NumPy, numba and SciPy peers, is ``python -m
+benchmarks.bench`` (this checkout only); the fast numba peer alone is ``python -m
+benchmarks.numba_speed``.
 """
 
 import argparse
@@ -16,26 +19,50 @@ import numpy as np
 import jaxquad as jq
 
 p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-p.add_argument("--batches", default="1,64,1024")
+p.add_argument("--batches", default="1,64,1024", help="comma-separated batch sizes ('' for none)")
 p.add_argument("--repeats", type=int, default=3)
 p.add_argument("--devices", type=int, default=1, help="JAX CPU devices (sharding, if supported)")
+p.add_argument("--grad", type=int, default=0, help="also time jax.grad at this batch (0: no)")
+p.add_argument("--law", type=int, default=1, choices=(1, 2))
 args = p.parse_args()
 if args.devices > 1:
     jax.config.update("jax_num_cpu_devices", args.devices)
 print(f"jaxquad from {jq.__file__}")
-cfg = jq.Config()  # default scenario: 30 s at dt = 5 ms, law 1
+cfg = jq.Config(law=args.law)  # 30 s at dt = 5 ms
 gains = jq.Gains.paper(jnp.float32)
-for b in (int(v) for v in args.batches.split(",")):
-    winds = jq.wind_batch([5.0], range(b), turbulence=0.2)
 
-    def run(winds=winds):
-        return jax.block_until_ready(jq.evaluate(gains, cfg, winds).ise)
 
-    run()
+def median_s(fn):
+    jax.block_until_ready(fn())
     times = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
-        run()
+        jax.block_until_ready(fn())
         times.append(time.perf_counter() - t0)
-    rate = b * cfg.n_steps / np.median(times)
+    return float(np.median(times))
+
+
+for b in (int(v) for v in args.batches.split(",") if v):
+    winds = jq.wind_batch([5.0], range(b), turbulence=0.2)
+    rate = b * cfg.n_steps / median_s(lambda winds=winds: jq.evaluate(gains, cfg, winds).ise)
     print(f"batch {b:>6}: {rate / 1e6:7.3f} M rollout-steps/s (median of {args.repeats})")
+
+if args.grad:
+    winds = jq.wind_batch([5.0], range(args.grad), turbulence=0.2)
+
+    def loss(g):
+        return jq.evaluate(g, cfg, winds).ise.mean()
+
+    fwd, grad = jax.jit(loss).lower(gains).compile(), jax.jit(jax.grad(loss)).lower(gains).compile()
+    # alternated, so a change in the machine's load hits both
+    f_t, g_t = [], []
+    for _ in range(args.repeats):
+        f_t.append(median_s(lambda: fwd(gains)))
+        g_t.append(median_s(lambda: grad(gains)))
+    m = grad.memory_analysis()
+    mem = m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes
+    mem -= m.alias_size_in_bytes
+    print(
+        f"grad {args.grad:>6}: {np.median(g_t) / np.median(f_t):7.3f} x forward "
+        f"({np.median(g_t):.3f} s vs {np.median(f_t):.3f} s; XLA memory {mem / 1e6:.0f} MB)"
+    )

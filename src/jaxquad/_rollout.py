@@ -3,8 +3,9 @@
 :func:`rollout` flies one wind realisation and returns its time series and costs;
 :func:`jaxquad.evaluate` (``_evaluate.py``) returns the costs only, for a batch of winds,
 ``vmap``-ed at that edge over the unbatched scan of this module. Both are jit-compiled once
-per ``Config`` (a static pytree), shape and dtype, and differentiable in the gains; the
-scan step is wrapped in ``jax.checkpoint`` so reverse-mode memory stays bounded.
+per ``Config`` (a static pytree), shape and dtype, and differentiable in the gains; each
+noise block of the scan is wrapped in ``jax.checkpoint`` so reverse-mode memory stays
+bounded (one carry per block, the block's steps recomputed in the backward pass).
 
 The reference path is sampled once on the grid t_k and the half steps t_k + dt/2 (it is
 the same for every flight of a batch); the gusts are drawn step by step inside the scan
@@ -14,6 +15,7 @@ in the dtype of the gains (float32 or float64); the library never switches x64 o
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -113,7 +115,6 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
         u_mix, buf = delay_push(buf, k, u_k)
         return u_k, u_mix, buf
 
-    @jax.checkpoint
     def step(carry, inp):
         x, g, dead, dead_at, buf, stats = carry
         (k, r0, rh, r1), n_k = inp
@@ -180,6 +181,9 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     x0, delta0 = start_state(at(0), gp.mean + g0, gains, config, dtype, plant)
     step, f, actuation = _step_function(gains, config, nominal, plant, delta0, gp, record)
 
+    # reverse mode keeps one carry per noise block and recomputes the block's steps in
+    # its backward pass (docs/model.md §10): per block, not per step, is faster and smaller
+    @functools.partial(jax.checkpoint, prevent_cse=False)
     def block(carry, inp):
         c, xs_block = inp
         return jax.lax.scan(step, carry, (xs_block, gust_noise_block(gp, c)))
