@@ -54,11 +54,13 @@ if args.grad:
         return jq.evaluate(g, cfg, winds).ise.mean()
 
     fwd, grad = jax.jit(loss).lower(gains).compile(), jax.jit(jax.grad(loss)).lower(gains).compile()
-    # alternated, so a change in the machine's load hits both
+    jax.block_until_ready((fwd(gains), grad(gains)))
     f_t, g_t = [], []
-    for _ in range(args.repeats):
-        f_t.append(median_s(lambda: fwd(gains)))
-        g_t.append(median_s(lambda: grad(gains)))
+    for _ in range(args.repeats):  # alternated, so a change in the load hits both
+        for fn, out in ((fwd, f_t), (grad, g_t)):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(gains))
+            out.append(time.perf_counter() - t0)
     m = grad.memory_analysis()
     mem = m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes
     mem -= m.alias_size_in_bytes
