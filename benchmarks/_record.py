@@ -88,6 +88,14 @@ class Record:
             "float32_accuracy": [],
             "gradient": [],
             "ga_generation": None,
+            "scaling": {
+                "alternated": [],
+                "batch": [],
+                "duration": [],
+                "one_device": [],
+                "single": [],
+                "cli": None,
+            },  # fmt: skip
             "skipped": [],
             "notes": NOTES,
         }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from benchmarks._extras import fmt_bytes
 from benchmarks._flights import TURBULENCE
+from benchmarks._scaling import report as scaling_report
 
 LABELS = {
     "jaxquad": "jaxquad",
@@ -134,6 +135,7 @@ def format_report(data: dict) -> str:
     for law in sorted({r["law"] for r in rows}):
         lines += [*_throughput(rows, law), *_ratios(data.get("ratios", []), law), ""]
     lines += _extras(data)
+    lines += scaling_report(data)
     lines += [f"skipped {sk['what']}: {sk['why']}" for sk in data.get("skipped", [])]
     lines += [f"FAILED {f}" for f in data.get("failed", [])]
     return "\n".join(lines)

@@ -229,7 +229,7 @@ def run(s) -> dict:
     float64 reference and peers; float32 rows stay float32)."""
     import jax.numpy as jnp
 
-    from benchmarks import _extras
+    from benchmarks import _extras, _scaling
 
     if jnp.asarray(1.0).dtype != jnp.float64:
         raise ValueError("the benchmark needs float64 JAX: enable jax_enable_x64 first")
@@ -249,4 +249,11 @@ def run(s) -> dict:
         _extras.gradient(bench)
     if s.ga:
         _extras.ga_generation(bench)
-    return bench.rec.finish()
+    if s.scaling:
+        for section in _scaling.SECTIONS:
+            section(bench)
+    data = bench.rec.finish()
+    if s.scaling:
+        _scaling.plot(data, s.plot)
+        bench.rec.log(f"wrote {s.plot}")
+    return data

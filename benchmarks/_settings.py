@@ -12,6 +12,7 @@ import math
 import os
 
 DEFAULT_OUT = os.path.join("results", "bench.json")
+DEFAULT_PLOT = os.path.join("results", "scaling.png")
 
 
 class UsageError(ValueError):
@@ -43,6 +44,15 @@ class Settings:
     duration: float = 30.0
     dt: float = 0.005
     horizon_override: bool = False  # --duration / --dt given: applied to the GA job too
+    scaling: bool = True  # the sections of benchmarks._scaling
+    alt_batches: tuple = (1024, 8192)
+    alt_rounds: int = 5
+    sweep_batches: tuple = (1, 16, 64, 256, 1024, 4096, 16384, 65536)
+    sweep_duration: float = 7.5
+    sweep_repeats: int = 2
+    durations: tuple = (7.5, 15.0, 30.0, 60.0, 120.0)
+    duration_batch: int = 1024
+    plot: str = DEFAULT_PLOT
     law2_gains: str = "flying"
     out: str = DEFAULT_OUT
     quick: bool = False
@@ -59,6 +69,13 @@ QUICK = {
     "grad_repeats": 2,
     "ga_repeats": 1,
     "check_batch": 4,
+    "alt_batches": (64,),
+    "alt_rounds": 2,
+    "sweep_batches": (1, 64),
+    "sweep_duration": 0.5,
+    "sweep_repeats": 1,
+    "durations": (0.5, 1.0),
+    "duration_batch": 16,
 }
 
 
@@ -78,6 +95,18 @@ def _ints(text, name):
         ) from None
     if any(v < 1 for v in vals):
         raise UsageError(f"--{name}: values must be >= 1, got {text!r}")
+    return vals
+
+
+def _floats(text, name):
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise UsageError(
+            f"--{name}: expected a comma-separated list of numbers, got {text!r}"
+        ) from None
+    if not vals or any(not (math.isfinite(v) and v > 0) for v in vals):
+        raise UsageError(f"--{name}: values must be positive numbers, got {text!r}")
     return vals
 
 
@@ -141,6 +170,12 @@ def _add_extras(a, d: Settings) -> None:
     a("--no-ga", action="store_true", help="skip the GA generation")
     a("--ga-job", help=f"tuning job for the GA generation (default {d.ga_job})")
     a("--ga-repeats", type=int, help=f"timed GA generations after a warm-up ({d.ga_repeats})")
+    a("--no-scaling", action="store_true", help="skip the scaling sections and their plot")
+    a("--sweep-batches", help="batches of the throughput sweep (default 1,16,...,65536)")
+    a("--sweep-duration", type=float, help=f"flight length of the sweep [s] ({d.sweep_duration:g})")
+    a("--durations", help="flight lengths [s] of the duration sweep (default 7.5,...,120)")
+    a("--alt-rounds", type=int, help=f"alternated jaxquad/numba rounds ({d.alt_rounds})")
+    a("--plot", help=f"scaling figure path (default {DEFAULT_PLOT})")
 
 
 def build_parser(prog="python -m benchmarks.bench", description=None) -> Parser:
@@ -152,7 +187,8 @@ def build_parser(prog="python -m benchmarks.bench", description=None) -> Parser:
 
 
 def _counts(args, s: Settings) -> None:
-    for name in ("repeats", "peer_repeats", "grad_repeats", "ga_repeats", "check_batch"):
+    for name in ("repeats", "peer_repeats", "grad_repeats", "ga_repeats", "check_batch",
+                 "alt_rounds"):  # fmt: skip
         v = getattr(args, name)
         if v is not None:
             if v < 1:
@@ -179,7 +215,7 @@ def _horizon(args, s: Settings) -> None:
 def _lists(args, s: Settings) -> None:
     parse = {"batches": _ints, "dtypes": _dtypes, "laws": _laws, "numpy_batches": _ints,
              "numba_batches": _ints, "grad_batches": _ints, "grad_dtypes": _dtypes,
-             "grad_laws": _laws}  # fmt: skip
+             "grad_laws": _laws, "sweep_batches": _ints, "durations": _floats}  # fmt: skip
     for name, fn in parse.items():
         text = getattr(args, name)
         if text is not None:
@@ -198,10 +234,13 @@ def settings_from(args) -> Settings:
     if args.numpy_max_seconds is not None:
         s.numpy_max_seconds = args.numpy_max_seconds
     s.numba, s.scipy, s.ga = not args.no_numba, not args.no_scipy, not args.no_ga
+    s.scaling = s.numba and not args.no_scaling  # the sweeps set jaxquad against numba
+    if args.sweep_duration is not None:
+        s.sweep_duration = _floats(str(args.sweep_duration), "sweep-duration")[0]
     s.numba_scalar = s.numba and not args.no_numba_scalar
     if args.no_grad:
         s.grad_batches = ()
-    for name in ("ga_job", "law2_gains", "out"):
+    for name in ("ga_job", "law2_gains", "out", "plot"):
         if getattr(args, name):
             setattr(s, name, getattr(args, name))
     if s.ga and not os.path.exists(s.ga_job):

@@ -10,6 +10,7 @@ benchmarks.numba_speed``.
 """
 
 import argparse
+import json
 import time
 
 import jax
@@ -24,12 +25,18 @@ p.add_argument("--repeats", type=int, default=3)
 p.add_argument("--devices", type=int, default=1, help="JAX CPU devices (sharding, if supported)")
 p.add_argument("--grad", type=int, default=0, help="also time jax.grad at this batch (0: no)")
 p.add_argument("--law", type=int, default=1, choices=(1, 2))
+p.add_argument("--dtype", default="float32", choices=("float32", "float64"))
+p.add_argument("--duration", type=float, default=30.0, help="flight length [s] (dt = 5 ms)")
+p.add_argument("--json", action="store_true", help="print one JSON line per batch instead")
 args = p.parse_args()
 if args.devices > 1:
     jax.config.update("jax_num_cpu_devices", args.devices)
-print(f"jaxquad from {jq.__file__}")
-cfg = jq.Config(law=args.law)  # 30 s at dt = 5 ms
-gains = jq.Gains.paper(jnp.float32)
+if args.dtype == "float64":
+    jax.config.update("jax_enable_x64", True)
+if not args.json:
+    print(f"jaxquad from {jq.__file__}")
+cfg = jq.Config(law=args.law, duration=args.duration)
+gains = jq.Gains.paper(jnp.dtype(args.dtype))
 
 
 def median_s(fn):
@@ -44,8 +51,14 @@ def median_s(fn):
 
 for b in (int(v) for v in args.batches.split(",") if v):
     winds = jq.wind_batch([5.0], range(b), turbulence=0.2)
-    rate = b * cfg.n_steps / median_s(lambda winds=winds: jq.evaluate(gains, cfg, winds).ise)
-    print(f"batch {b:>6}: {rate / 1e6:7.3f} M rollout-steps/s (median of {args.repeats})")
+    med = median_s(lambda winds=winds: jq.evaluate(gains, cfg, winds).ise)
+    rate = b * cfg.n_steps / med
+    if args.json:
+        row = {"batch": b, "dtype": args.dtype, "devices": jax.device_count(), "median_s": med,
+               "steps_per_s": rate, "n_steps": cfg.n_steps, "repeats": args.repeats}  # fmt: skip
+        print(json.dumps(row))
+    else:
+        print(f"batch {b:>6}: {rate / 1e6:7.3f} M rollout-steps/s (median of {args.repeats})")
 
 if args.grad:
     winds = jq.wind_batch([5.0], range(args.grad), turbulence=0.2)

@@ -131,7 +131,7 @@ def test_tiny_run_writes_the_json(tmp_path, capsys):
         "--quick", "--duration", "1", "--dt", "0.01", "--laws", "1", "--batches", "1",
         "--numpy-batches", "1", "--numba-batches", "1", "--grad-batches", "1",
         "--check-batch", "1", "--repeats", "1", "--peer-repeats", "1", "--grad-repeats", "1",
-        "--ga-job", "tuning/smoke.toml", "--ga-repeats", "1", "--out", str(out),
+        "--ga-job", "tuning/smoke.toml", "--ga-repeats", "1", "--out", str(out), "--no-scaling",
     ]  # fmt: skip
     assert bench.main(argv) == 0
     printed = capsys.readouterr().out
@@ -210,3 +210,40 @@ def test_numba_speed_measures_both_dtypes():
     out = numba_speed.measure(batch=8, repeats=1, law=1, duration=0.1, dt=0.01)
     assert set(out) == {"float32", "float64"}
     assert all(rate > 0 and len(times) == 1 for rate, times in out.values())
+
+
+@pytest.mark.slow
+def test_scaling_sections_record_consistent_rows_and_plot(tmp_path):
+    """Each scaling section on tiny sizes: rates equal batch x steps / median, the
+    alternated ratio is the median of its rounds' numba / jaxquad seconds, the sweeps
+    cover what was asked, and the figure is a PNG. Timings themselves are not asserted."""
+    from benchmarks import _scaling, _settings
+
+    argv = ["--quick", "--duration", "0.2", "--dt", "0.01", "--laws", "1", "--batches", "1",
+            "--sweep-batches", "1,4", "--sweep-duration", "0.1", "--durations", "0.1,0.2",
+            "--alt-rounds", "3", "--repeats", "1", "--out", str(tmp_path / "b.json"),
+            "--plot", str(tmp_path / "scaling.png")]  # fmt: skip
+    s = _settings.settings_from(_settings.build_parser().parse_args(argv))
+    b = _runs.Bench(s)
+    for section in (_scaling.alternated, _scaling.batch_sweep, _scaling.duration_sweep,
+                    _scaling.single_flights):  # fmt: skip
+        section(b)
+    sc = b.rec.data["scaling"]
+    for r in sc["alternated"]:
+        assert len(r["ratio_per_round"]) == 3
+        each = [p / j for j, p in zip(r["jaxquad_s"], r["numba_s"], strict=True)]
+        assert r["ratio_median"] == pytest.approx(np.median(each))
+    assert {(r["dtype"], r["batch"]) for r in sc["alternated"]} == {
+        (d, b) for d in ("float32", "float64") for b in s.alt_batches
+    }
+    assert {(r["impl"], r["dtype"], r["batch"]) for r in sc["batch"]} == {
+        (i, d, b) for i in ("jaxquad", "numba") for d in ("float32", "float64") for b in (1, 4)
+    } | {("numpy", "float64", 1), ("numpy", "float64", 4)}
+    for r in sc["batch"] + sc["duration"]:
+        assert r["steps_per_s"] == pytest.approx(r["batch"] * r["n_steps"] / r["median_s"])
+        assert r["n_steps"] == round(r["duration"] / 0.01)
+    assert sorted({r["duration"] for r in sc["duration"]}) == [0.1, 0.2]
+    assert {r["what"] for r in sc["single"]} == {"rollout B=1", "evaluate B=1", "evaluate B=16"}
+    _scaling.plot(b.rec.data, s.plot)
+    assert (tmp_path / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert any("alternated in one process" in line for line in _scaling.report(b.rec.data))

@@ -107,6 +107,7 @@ class Panel(NamedTuple):
     ylabel: str
     logy: bool = False
     legend_columns: int = 1
+    logx: bool = False
 
 
 def draw_panel(ax, panel: Panel) -> None:
@@ -117,6 +118,8 @@ def draw_panel(ax, panel: Panel) -> None:
             ax.plot(x, y, style, label=label)
     if panel.logy:
         ax.set_yscale("log")
+    if panel.logx:
+        ax.set_xscale("log")
     ax.set_xlabel(panel.xlabel)
     ax.set_ylabel(panel.ylabel)
     ax.set_title(panel.title)
