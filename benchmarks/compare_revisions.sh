@@ -34,8 +34,13 @@ done
 echo "== medians over $rounds rounds"
 for rev in "${revs[@]}"; do
   echo "$rev: $(git log -1 --format=%s "$rev")"
-  grep "^$rev " "$log" | awk -v rev="$rev" '{
-      key = $2 " " $3; v[key] = v[key] " " $4 }
-    END { for (k in v) { n = split(v[k], a, " "); asort(a); printf "  %s %s\n", k,
-      (n % 2) ? a[(n + 1) / 2] : (a[n / 2] + a[n / 2 + 1]) / 2 } }' | sort -k2 -n
+  grep "^$rev " "$log" | "$py" -c '
+import statistics, sys
+vals = {}
+for line in sys.stdin:
+    f = line.split()
+    vals.setdefault(f"{f[1]} {f[2]}", []).append(float(f[3]))
+for key, v in sorted(vals.items(), key=lambda kv: (kv[0].split()[0], int(kv[0].split()[1][:-1]))):
+    print(f"  {key} {statistics.median(v):.3f}  (rounds: {\", \".join(f\"{x:.3f}\" for x in v)})")
+'
 done

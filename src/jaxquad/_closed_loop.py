@@ -121,9 +121,9 @@ def _demand(b, kin, ref, jerk, gains, nominal, config):
     return jnp.stack([u1, u2, u3, u4])
 
 
-def control_demand(x, ref, w, gains, nominal, delta0, config):
-    """u_c (4,) at state x: what a sampled controller computes at a step's start."""
-    b = split(x, config)
+def control_demand(b, ref, w, gains, nominal, delta0, config):
+    """u_c (4,) at the state's :class:`Blocks` ``b``: what a sampled controller computes at
+    a step's start."""
     kin = kinematics(b.vehicle, w, config)
     cmd = _commands(b, kin, ref, gains, delta0, config)
     return _demand(b, kin, ref, cmd.jerk, gains, nominal, config)
@@ -136,20 +136,27 @@ def actuator_input(u, config):
 
 
 def field(x, ref, w, gains, nominal, plant, delta0, config, hold=None):
-    """dx/dt and the loop signals at one instant.
+    """dx/dt (flat) and the loop signals at one instant: :func:`block_field` on the flat
+    state.
 
     ``ref``: RefSample at t; ``w``: wind (3,) at t; ``delta0``: law 2's Delta(t0) (2,);
     ``hold``: the held actuator input under sampled control (see :func:`actuator_input`),
     ignored under continuous control. Under sampled control the demand is not
     evaluated here: ``Signals.u`` is zeros (the rollout records the sampled demand).
     """
-    b = split(x, config)
+    db, sig = block_field(split(x, config), ref, w, gains, nominal, plant, delta0, config, hold)
+    return join(db), sig
+
+
+def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None):
+    """:func:`field` on the state's :class:`Blocks`, returning the derivative's Blocks:
+    what the RK4 scan integrates, so no flat state is split or joined in its loop."""
     kin = kinematics(b.vehicle, w, config)
     cmd = _commands(b, kin, ref, gains, delta0, config)
     if config.control == "sampled":
         if hold is None:
             raise ValueError("field: control='sampled' needs the held actuator input 'hold'")
-        demand, act = jnp.zeros(4, x.dtype), hold
+        demand, act = jnp.zeros(4, b.vehicle.dtype), hold
     else:
         demand = _demand(b, kin, ref, cmd.jerk, gains, nominal, config)
         act = actuator_input(demand, config)
@@ -158,18 +165,16 @@ def field(x, ref, w, gains, nominal, plant, delta0, config, hold=None):
     else:
         u, rotor_dot = act, b.rotors
     zeta_dot = (kin.p[2:3] - ref.p[2:3]) if config.altitude_ki > 0 else b.zeta
-    dx = join(
-        [
-            vehicle_derivative(b.vehicle, u, w, plant, config),
-            rotor_dot,
-            cmd.eps if config.law == 2 else jnp.zeros_like(cmd.eps),
-            zeta_dot,
-            cmd.speed_dot,
-            cmd.heading_dot,
-            cost_integrands(kin.p, kin.att[2], ref),
-        ]
+    db = Blocks(
+        vehicle_derivative(b.vehicle, u, w, plant, config),
+        rotor_dot,
+        cmd.eps if config.law == 2 else jnp.zeros_like(cmd.eps),
+        zeta_dot,
+        cmd.speed_dot,
+        cmd.heading_dot,
+        cost_integrands(kin.p, kin.att[2], ref),
     )
-    return dx, Signals(cmd.v_c, cmd.speed_in, demand, u)
+    return db, Signals(cmd.v_c, cmd.speed_in, demand, u)
 
 
 def initial_state(ref0, w0, gains, config, dtype, phys=None):

@@ -16,6 +16,7 @@ scan carry.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -54,10 +55,14 @@ def cost_integrands(p, psi, ref):
 
 
 def is_healthy(x, p, att, ref_p, config):
-    """False when the state is non-finite, too far from the path, or too tilted."""
+    """False when the state (an array or a pytree of arrays) is non-finite, too far from
+    the path, or too tilted."""
     e = p - ref_p
+    finite = functools.reduce(
+        jnp.logical_and, [jnp.all(jnp.isfinite(v)) for v in jax.tree.leaves(x)]
+    )
     return (
-        jnp.all(jnp.isfinite(x))
+        finite
         & (e[0] ** 2 + e[1] ** 2 + e[2] ** 2 <= config.max_position_error**2)
         & (jnp.abs(att[0]) <= config.max_tilt)
         & (jnp.abs(att[1]) <= config.max_tilt)

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._actuators import delay_init, delay_push, effort_integrand, saturated
-from jaxquad._closed_loop import actuator_input, control_demand, field, split, start_state
+from jaxquad._closed_loop import actuator_input, block_field, control_demand, split, start_state
 from jaxquad._config import Config, Physical
 from jaxquad._cost import final_costs, is_healthy, stats_init, stats_update
 from jaxquad._dynamics import kinematics
@@ -99,12 +99,17 @@ def _cast(tree, dtype):
 
 def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
     """The scan's step, and the two pieces the final sample reuses: the closed-loop field
-    ``f`` and the sampled ``actuation``. Unbatched."""
+    ``f`` and the sampled ``actuation``. Unbatched. The carried state is the loop's
+    :class:`~jaxquad._closed_loop.Blocks`: RK4 combines them block by block, so the hot
+    loop never splits or joins a flat state vector."""
     n, dt = config.n_steps, config.dt
     sampled = config.control == "sampled"
 
     def f(x, r, w, hold):
-        return field(x, r, w, gains, nominal, plant, delta0, config, hold)
+        return block_field(x, r, w, gains, nominal, plant, delta0, config, hold)
+
+    def axpy(a, dx, x):  # x + a dx, block by block
+        return jax.tree.map(lambda xi, di: xi + a * di, x, dx)
 
     def actuation(x, k, buf, r, w):
         """Sampled control (docs/model.md §14): the demand at x_k, what reaches the
@@ -125,14 +130,15 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
         u_k, u_mix, buf1 = actuation(x, k, buf, r0, w0)
         hold = None if u_mix is None else actuator_input(u_mix, config)
         k1, sig = f(x, r0, w0, hold)
-        k2, _ = f(x + (dt / 2) * k1, rh, wh, hold)
-        k3, _ = f(x + (dt / 2) * k2, rh, wh, hold)
-        k4, _ = f(x + dt * k3, r1, w1, hold)
-        x1 = x + (dt / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
-        kin = kinematics(split(x1, config).vehicle, w1, config)
+        k2, _ = f(axpy(dt / 2, k1, x), rh, wh, hold)
+        k3, _ = f(axpy(dt / 2, k2, x), rh, wh, hold)
+        k4, _ = f(axpy(dt, k3, x), r1, w1, hold)
+        incr = jax.tree.map(lambda a, b, c, d: a + 2 * b + 2 * c + d, k1, k2, k3, k4)
+        x1 = axpy(dt / 6, incr, x)
+        kin = kinematics(x1.vehicle, w1, config)
         dead1 = dead | (valid & ~is_healthy(x1, kin.p, kin.att, r1.p, config))
         dead_at = jnp.where(dead1 & ~dead, k + 1, dead_at)
-        x1 = jnp.where(dead1 | ~valid, x, x1)
+        x1 = jax.tree.map(lambda a, b: jnp.where(dead1 | ~valid, a, b), x, x1)
         buf1 = jax.tree.map(lambda a, b: jnp.where(valid, a, b), buf1, buf)
         # a frozen step keeps x, whose |theta| the peak already holds: no second kinematics
         theta1 = jnp.where(dead1 | ~valid, jnp.zeros_like(kin.att[1]), kin.att[1])
@@ -179,6 +185,7 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     gp = gust_params(wind, dt=config.dt, dtype=dtype)
     g0 = gust_initial(gp)
     x0, delta0 = start_state(at(0), gp.mean + g0, gains, config, dtype, plant)
+    x0 = split(x0, config)
     step, f, actuation = _step_function(gains, config, nominal, plant, delta0, gp, record)
 
     # reverse mode keeps one carry per noise block and recomputes the block's steps in
@@ -193,12 +200,12 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     if sampled:
         u_0 = control_demand(x0, at(0), gp.mean + g0, gains, nominal, delta0, config)
         buf0 = delay_init(u_0, config.delay_steps)
-    theta0 = kinematics(split(x0, config).vehicle, gp.mean + g0, config).att[1]
+    theta0 = kinematics(x0.vehicle, gp.mean + g0, config).att[1]
     carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1), buf0, stats_init(theta0))
     (xn, gn, dead, dead_at, buf_n, stats), outs = jax.lax.scan(
         block, carry0, (jnp.arange(xs[0].shape[0]), xs)
     )
-    costs = final_costs(split(xn, config).cost, dead, stats, config)
+    costs = final_costs(xn.cost, dead, stats, config)
     if not record:
         return costs, dead_at, None
     # the series of steps 0..N-1, then the sample at t_N
@@ -207,7 +214,7 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     u_n, u_mix, _ = actuation(xn, jnp.asarray(n), buf_n, at(-1), wn)
     _, sig_n = f(xn, at(-1), wn, None if u_mix is None else actuator_input(u_mix, config))
     sig_n = sig_n if u_n is None else sig_n._replace(u=u_n)
-    xs_all = jnp.concatenate([outs[0], xn[None]])
+    xs_all = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), outs[0], xn)
     w_all = jnp.concatenate([outs[1], wn[None]])
     sig_all = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), outs[2], sig_n)
     return costs, dead_at, (xs_all, w_all, sig_all, ref_full)
@@ -215,7 +222,7 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
 
 def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
     xs, ws, sig, ref = outs
-    blocks = jax.vmap(lambda x: split(x, config))(xs)
+    blocks = xs
     kin = jax.vmap(lambda v, w: kinematics(v, w, config))(blocks.vehicle, ws)
     t = jnp.arange(config.n_steps + 1, dtype=dtype) * jnp.asarray(config.dt, dtype)
     inf = jnp.asarray(math.inf, dtype)
