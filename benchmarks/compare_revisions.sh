@@ -34,13 +34,5 @@ done
 echo "== medians over $rounds rounds"
 for rev in "${revs[@]}"; do
   echo "$rev: $(git log -1 --format=%s "$rev")"
-  grep "^$rev " "$log" | "$py" -c '
-import statistics, sys
-vals = {}
-for line in sys.stdin:
-    f = line.split()
-    vals.setdefault(f"{f[1]} {f[2]}", []).append(float(f[3]))
-for key, v in sorted(vals.items(), key=lambda kv: (kv[0].split()[0], int(kv[0].split()[1][:-1]))):
-    print(f"  {key} {statistics.median(v):.3f}  (rounds: {\", \".join(f\"{x:.3f}\" for x in v)})")
-'
+  grep "^$rev " "$log" | "$py" benchmarks/_medians.py
 done
