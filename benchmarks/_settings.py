@@ -45,7 +45,7 @@ class Settings:
     dt: float = 0.005
     horizon_override: bool = False  # --duration / --dt given: applied to the GA job too
     scaling: bool = True  # the sections of benchmarks._scaling
-    alt_batches: tuple = (1024, 8192)
+    alt_batches: tuple = (1024,)
     alt_rounds: int = 5
     sweep_batches: tuple = (1, 16, 64, 256, 1024, 4096, 16384, 65536)
     sweep_duration: float = 7.5

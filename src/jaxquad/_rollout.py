@@ -209,7 +209,7 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     if not record:
         return costs, dead_at, None
     # the series of steps 0..N-1, then the sample at t_N
-    outs = jax.tree.map(lambda a: a.reshape(-1, *a.shape[2:])[:n], outs)
+    outs = jax.tree.map(lambda a: a.reshape(a.shape[0] * a.shape[1], *a.shape[2:])[:n], outs)
     wn = gp.mean + gn
     u_n, u_mix, _ = actuation(xn, jnp.asarray(n), buf_n, at(-1), wn)
     _, sig_n = f(xn, at(-1), wn, None if u_mix is None else actuator_input(u_mix, config))
