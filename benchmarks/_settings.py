@@ -86,25 +86,24 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"bench: {message}")
 
 
-def _ints(text, name):
+def _list(text, name, cast, kind):
     try:
-        vals = tuple(int(v) for v in text.split(",") if v.strip())
+        return tuple(cast(v) for v in text.split(",") if v.strip())
     except ValueError:
         raise UsageError(
-            f"--{name}: expected a comma-separated list of integers, got {text!r}"
+            f"--{name}: expected a comma-separated list of {kind}, got {text!r}"
         ) from None
+
+
+def _ints(text, name):
+    vals = _list(text, name, int, "integers")
     if any(v < 1 for v in vals):
         raise UsageError(f"--{name}: values must be >= 1, got {text!r}")
     return vals
 
 
 def _floats(text, name):
-    try:
-        vals = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise UsageError(
-            f"--{name}: expected a comma-separated list of numbers, got {text!r}"
-        ) from None
+    vals = _list(text, name, float, "numbers")
     if not vals or any(not (math.isfinite(v) and v > 0) for v in vals):
         raise UsageError(f"--{name}: values must be positive numbers, got {text!r}")
     return vals

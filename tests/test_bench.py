@@ -172,12 +172,16 @@ def test_tiny_run_writes_the_json(tmp_path, capsys):
 @pytest.mark.parametrize(
     "argv",
     [["--batches", "x"], ["--batches", "0"], ["--dtypes", "float16"], ["--laws", "3"],
-     ["--dt", "0.007"], ["--repeats", "0"], ["--ga-job", "nope.toml"], ["--no-such-flag"]],
+     ["--dt", "0.007"], ["--repeats", "0"], ["--ga-job", "nope.toml"], ["--no-such-flag"],
+     ["--durations", "0,5"], ["--durations", "5,x"], ["--sweep-batches", "1,-4"],
+     ["--sweep-duration", "inf"], ["--alt-rounds", "0"]],
 )  # fmt: skip
 def test_bad_flags_are_one_line_exit_2(argv, tmp_path, capsys):
     assert bench.main([*argv, "--out", str(tmp_path / "b.json")]) == 2
     err = capsys.readouterr().err.strip()
     assert err and "\n" not in err
+    flag = argv[0]
+    assert flag in err or flag == "--no-such-flag" or "unrecognized" in err
     assert not (tmp_path / "b.json").exists()
 
 
@@ -220,6 +224,7 @@ def test_scaling_sections_record_consistent_rows_and_plot(tmp_path):
     from benchmarks import _scaling, _settings
 
     argv = ["--quick", "--duration", "0.2", "--dt", "0.01", "--laws", "1", "--batches", "1",
+            "--dtypes", "float32",
             "--sweep-batches", "1,4", "--sweep-duration", "0.1", "--durations", "0.1,0.2",
             "--alt-rounds", "3", "--repeats", "1", "--out", str(tmp_path / "b.json"),
             "--plot", str(tmp_path / "scaling.png")]  # fmt: skip
@@ -233,12 +238,11 @@ def test_scaling_sections_record_consistent_rows_and_plot(tmp_path):
         assert len(r["ratio_per_round"]) == 3
         each = [p / j for j, p in zip(r["jaxquad_s"], r["numba_s"], strict=True)]
         assert r["ratio_median"] == pytest.approx(np.median(each))
-    assert {(r["dtype"], r["batch"]) for r in sc["alternated"]} == {
-        (d, b) for d in ("float32", "float64") for b in s.alt_batches
-    }
+    assert {(r["dtype"], r["batch"]) for r in sc["alternated"]} == {("float32", 64)}
     assert {(r["impl"], r["dtype"], r["batch"]) for r in sc["batch"]} == {
-        (i, d, b) for i in ("jaxquad", "numba") for d in ("float32", "float64") for b in (1, 4)
-    } | {("numpy", "float64", 1), ("numpy", "float64", 4)}
+        (i, d, b) for i, d in (("jaxquad", "float32"), ("numba", "float32"), ("numpy", "float64"))
+        for b in (1, 4)
+    }  # fmt: skip
     for r in sc["batch"] + sc["duration"]:
         assert r["steps_per_s"] == pytest.approx(r["batch"] * r["n_steps"] / r["median_s"])
         assert r["n_steps"] == round(r["duration"] / 0.01)
