@@ -218,14 +218,15 @@ def test_numba_speed_measures_both_dtypes():
 
 @pytest.mark.slow
 def test_scaling_sections_record_consistent_rows_and_plot(tmp_path):
-    """Each scaling section on tiny sizes: rates equal batch x steps / median, the
+    """Each scaling section on tiny sizes (chosen so the sections share compiled shapes):
+    rates equal batch x steps / median, the
     alternated ratio is the median of its rounds' numba / jaxquad seconds, the sweeps
     cover what was asked, and the figure is a PNG. Timings themselves are not asserted."""
     from benchmarks import _scaling, _settings
 
     argv = ["--quick", "--duration", "0.2", "--dt", "0.01", "--laws", "1", "--batches", "1",
             "--dtypes", "float32",
-            "--sweep-batches", "1,4", "--sweep-duration", "0.1", "--durations", "0.1,0.2",
+            "--sweep-batches", "1,16", "--sweep-duration", "0.2", "--durations", "0.1,0.2",
             "--alt-rounds", "3", "--repeats", "1", "--out", str(tmp_path / "b.json"),
             "--plot", str(tmp_path / "scaling.png")]  # fmt: skip
     s = _settings.settings_from(_settings.build_parser().parse_args(argv))
@@ -241,7 +242,7 @@ def test_scaling_sections_record_consistent_rows_and_plot(tmp_path):
     assert {(r["dtype"], r["batch"]) for r in sc["alternated"]} == {("float32", 64)}
     assert {(r["impl"], r["dtype"], r["batch"]) for r in sc["batch"]} == {
         (i, d, b) for i, d in (("jaxquad", "float32"), ("numba", "float32"), ("numpy", "float64"))
-        for b in (1, 4)
+        for b in (1, 16)
     }  # fmt: skip
     for r in sc["batch"] + sc["duration"]:
         assert r["steps_per_s"] == pytest.approx(r["batch"] * r["n_steps"] / r["median_s"])
