@@ -27,6 +27,12 @@ p.add_argument("--grad", type=int, default=0, help="also time jax.grad at this b
 p.add_argument("--law", type=int, default=1, choices=(1, 2))
 p.add_argument("--dtype", default="float32", choices=("float32", "float64"))
 p.add_argument("--duration", type=float, default=30.0, help="flight length [s] (dt = 5 ms)")
+p.add_argument(
+    "--scenario",
+    default="paper",
+    choices=("paper", "flight"),
+    help="the paper's loop (default) or the flight preset (docs/model.md §17)",
+)
 p.add_argument("--json", action="store_true", help="print one JSON line per batch instead")
 args = p.parse_args()
 if args.devices > 1:
@@ -35,7 +41,8 @@ if args.dtype == "float64":
     jax.config.update("jax_enable_x64", True)
 if not args.json:
     print(f"jaxquad from {jq.__file__}")
-cfg = jq.Config(law=args.law, duration=args.duration)
+preset = jq.Config.flight if args.scenario == "flight" else jq.Config
+cfg = preset(law=args.law, duration=args.duration)
 gains = jq.Gains.paper(jnp.dtype(args.dtype))
 
 
