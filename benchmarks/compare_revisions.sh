@@ -27,7 +27,7 @@ trap 'for d in "${dirs[@]}"; do git worktree remove --force "$d"; done; rm -f "$
 for ((r = 1; r <= rounds; r++)); do
   for i in "${!revs[@]}"; do
     echo "== round $r, ${revs[$i]}: load $(cut -d' ' -f1 /proc/loadavg)"
-    PYTHONPATH="${dirs[$i]}/src" "$py" benchmarks/throughput.py "$@" | grep -E "^(batch|grad)" \
+    PYTHONPATH="${dirs[$i]}/src" "$py" benchmarks/throughput.py "$@" | grep -E "^(batch|grad|jacfwd)" \
       | sed "s|^|${revs[$i]} |" | tee -a "$log" || echo "(failed)"
   done
 done

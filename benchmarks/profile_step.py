@@ -9,8 +9,9 @@ Compiles ``jaxquad.evaluate`` (default scenario, float32, one device) and prints
 
 The trace events add their own overhead, so the per-kernel times are for ranking, not for
 throughput (``benchmarks/throughput.py`` measures that). Host-level shares (libm's scalar
-trig calls, the runtime's thread pool) need a sampling profiler, e.g. ``perf record -g -p
-PID`` on a process looping over ``evaluate``.
+trig calls, the runtime's thread pool) need a sampling profiler: ``--loop S`` compiles,
+prints ``ready, pid N`` and then only calls ``evaluate`` for S seconds; attach with
+``perf record -g -p N -- sleep 10`` and read ``perf report --no-children --sort dso``.
 """
 
 from __future__ import annotations
@@ -65,17 +66,35 @@ def trace_summary(run, steps: int, tmp: str) -> tuple[int, float, list]:
     return len(kernels), per_step, [(k, tot[k] / calls / 1e3, cnt[k] // calls) for k in kernels]
 
 
+def _loop(run, seconds: float) -> int:
+    import time
+
+    run()  # compile before the profiler attaches
+    print(f"ready, pid {os.getpid()}", flush=True)
+    t0, calls = time.perf_counter(), 0
+    while time.perf_counter() - t0 < seconds:
+        run()
+        calls += 1
+    print(f"{calls} calls of evaluate in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--batch", type=int, default=1024)
     p.add_argument("--steps", type=int, default=128, help="flight length in 5 ms steps")
     p.add_argument("--top", type=int, default=12)
+    p.add_argument(
+        "--loop", type=float, default=0.0,
+        help="compile, print the pid, then only call evaluate for this many seconds, for a "
+             "sampling profiler to attach to (perf record -g -p PID; no HLO, no trace)",
+    )  # fmt: skip
     args = p.parse_args(argv)
     if args.batch < 1 or args.steps < 1:
         print("profile_step: --batch and --steps must be >= 1", file=sys.stderr)
         return 2
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xprof_traceme" not in flags:  # must be set before JAX starts its backend
+    if "xprof_traceme" not in flags and not args.loop:  # must be set before JAX starts its backend
         os.environ["XLA_FLAGS"] = f"{flags} --xla_cpu_enable_xprof_traceme=true".strip()
     import jax
     import jax.numpy as jnp
@@ -87,6 +106,8 @@ def main(argv=None) -> int:
     g = jq.Gains.paper(jnp.float32)
     w = jq.wind_batch([5.0], range(args.batch), turbulence=0.2)
     nominal, plant = cfg.physical(jnp.float32), cfg.plant_physical(None, jnp.float32)
+    if args.loop:
+        return _loop(lambda: jax.block_until_ready(jq.evaluate(g, cfg, w).ise), args.loop)
     hlo = _evaluate_jit.lower(g, cfg, w, nominal, plant).compile().as_text()
     h = hlo_summary(hlo)
     print(f"jaxquad {jq.__file__}, {jax.device_count()} device(s), batch {args.batch}, float32")

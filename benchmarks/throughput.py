@@ -24,6 +24,7 @@ p.add_argument("--batches", default="1,64,1024", help="comma-separated batch siz
 p.add_argument("--repeats", type=int, default=3)
 p.add_argument("--devices", type=int, default=1, help="JAX CPU devices (sharding, if supported)")
 p.add_argument("--grad", type=int, default=0, help="also time jax.grad at this batch (0: no)")
+p.add_argument("--jacfwd", action="store_true", help="with --grad: also forward mode (jacfwd)")
 p.add_argument("--law", type=int, default=1, choices=(1, 2))
 p.add_argument("--dtype", default="float32", choices=("float32", "float64"))
 p.add_argument("--duration", type=float, default=30.0, help="flight length [s] (dt = 5 ms)")
@@ -74,17 +75,24 @@ if args.grad:
         return jq.evaluate(g, cfg, winds).ise.mean()
 
     fwd, grad = jax.jit(loss).lower(gains).compile(), jax.jit(jax.grad(loss)).lower(gains).compile()
-    jax.block_until_ready((fwd(gains), grad(gains)))
-    f_t, g_t = [], []
-    for _ in range(args.repeats):  # alternated, so a change in the load hits both
-        for fn, out in ((fwd, f_t), (grad, g_t)):
+    jacfwd = jax.jit(jax.jacfwd(loss)).lower(gains).compile() if args.jacfwd else None
+    calls = {"forward": fwd, "grad": grad, **({"jacfwd": jacfwd} if jacfwd else {})}
+    jax.block_until_ready([c(gains) for c in calls.values()])
+    times = {k: [] for k in calls}
+    for _ in range(args.repeats):  # alternated, so a change in the load hits every one
+        for k, fn in calls.items():
             t0 = time.perf_counter()
             jax.block_until_ready(fn(gains))
-            out.append(time.perf_counter() - t0)
-    m = grad.memory_analysis()
-    mem = m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes
-    mem -= m.alias_size_in_bytes
-    print(
-        f"grad {args.grad:>6}: {np.median(g_t) / np.median(f_t):7.3f} x forward "
-        f"({np.median(g_t):.3f} s vs {np.median(f_t):.3f} s; XLA memory {mem / 1e6:.0f} MB)"
-    )
+            times[k].append(time.perf_counter() - t0)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    for k in calls:
+        if k == "forward":
+            continue
+        m = calls[k].memory_analysis()
+        mem = m.temp_size_in_bytes + m.argument_size_in_bytes + m.output_size_in_bytes
+        mem -= m.alias_size_in_bytes
+        key = "grad" if k == "grad" else "jacfwd"
+        print(
+            f"{key} {args.grad:>6}: {med[k] / med['forward']:7.3f} x forward "
+            f"({med[k]:.3f} s vs {med['forward']:.3f} s; XLA memory {mem / 1e6:.0f} MB)"
+        )
