@@ -252,3 +252,40 @@ def test_scaling_sections_record_consistent_rows_and_plot(tmp_path):
     _scaling.plot(b.rec.data, s.plot)
     assert (tmp_path / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert any("alternated in one process" in line for line in _scaling.report(b.rec.data))
+
+
+def test_profile_step_counts_the_kernels_of_the_busiest_computation():
+    """hlo_summary reads the computation with the most fusions and counts its kernels and
+    unfused instructions (parameters, constants, tuples and bitcasts aside)."""
+    from benchmarks.profile_step import hlo_summary
+
+    hlo = """%small (p: f32[4]) -> f32[4] {
+  %p = f32[4]{0} parameter(0)
+  ROOT %f = f32[4]{0} fusion(%p), kind=kLoop, calls=%a
+}
+
+%body (t: (f32[8], f32[8])) -> (f32[8], f32[8]) {
+  %t = (f32[8]{0}, f32[8]{0}) parameter(0)
+  %x = f32[8]{0} get-tuple-element(%t), index=0
+  %f1 = f32[8]{0} fusion(%x), kind=kLoop, calls=%b
+  %f2 = f32[8]{0} fusion(%f1), kind=kLoop, calls=%c
+  %f3 = f32[8]{0} fusion(%f1, %f2), kind=kInput, calls=%d
+  %c1 = f32[8]{0} copy(%f3)
+  ROOT %r = (f32[8]{0}, f32[8]{0}) tuple(%c1, %f2)
+}"""
+    h = hlo_summary(hlo)
+    assert h["fusions"] == 3 and h["kinds"] == {"kLoop": 2, "kInput": 1}
+    assert h["instructions"] == 4 and dict(h["ops"]) == {"copy": 1}
+
+
+def test_revision_medians_summary():
+    """compare_revisions.sh's summary: the median per (kind, batch) over the rounds."""
+    lines = "".join(f"abc {k}: {v} M rollout-steps/s\n" for k, v in
+                    [("batch 1024", 3.0), ("batch 1024", 5.0), ("batch 1024", 4.0),
+                     ("batch 1", 0.1), ("grad 1024", 6.5)])  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "_medians.py")], input=lines,
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert "batch   1024: median 4.000 (rounds: 3.000, 5.000, 4.000)" in out
+    assert "batch      1: median 0.100" in out and "grad   1024: median 6.500" in out
