@@ -72,3 +72,24 @@ def _wind_grid_fn(config):
     import jaxquad as jq
 
     return jax.jit(jax.vmap(lambda w: jq.wind_grid(w, config, jnp.float64)))
+
+
+def flight_call(impl: str, config, dtype: str, batch: int, law2_gains: str = "flying"):
+    """A no-argument call that flies the benchmark's ``batch`` winds with ``impl``
+    ("jaxquad": ``jaxquad.evaluate`` in ``dtype``; "numba": the fast peer in ``dtype`` on
+    its time-major grid; "numpy": the NumPy peer, float64), for the timed sections."""
+    from benchmarks import peers
+
+    law, winds = config.law, bench_winds(batch)
+    if impl == "jaxquad":
+        import jaxquad as jq
+
+        return functools.partial(
+            jq.evaluate, gains_for(law, law2_gains, np.dtype(dtype)), config, winds
+        )
+    grid = wind_grids(winds, config)
+    fn = {"numba": peers.numba_evaluate, "numpy": peers.numpy_evaluate}[impl]
+    if impl == "numba":
+        grid = peers.time_major(grid, dtype)
+    g = peer_gains(gains_for(law, law2_gains, np.float64))
+    return functools.partial(fn, g, grid, law=law, dt=config.dt, duration=config.duration)

@@ -10,7 +10,14 @@ import numpy as np
 
 from benchmarks import peers
 from benchmarks._agreement import check_agreement, check_scipy, peer_fn
-from benchmarks._flights import PAPER_GAINS, bench_winds, gains_for, peer_gains, wind_grids
+from benchmarks._flights import (
+    PAPER_GAINS,
+    bench_winds,
+    flight_call,
+    gains_for,
+    peer_gains,
+    wind_grids,
+)
 from benchmarks._record import Record
 from benchmarks._timing import rel, timed
 
@@ -97,18 +104,14 @@ class Bench:
 
     # ---- jaxquad forward
     def forward(self) -> None:
-        import jaxquad as jq
-
         s = self.s
         for law in s.laws:
             for batch in s.batches:
                 if batch > 1024 and law not in s.large_laws:
                     self.rec.skip(f"jaxquad law {law} B={batch}", "not in --large-laws")
                     continue
-                winds = bench_winds(batch)
                 for dtype in s.dtypes:
-                    gains = gains_for(law, s.law2_gains, np.dtype(dtype))
-                    call = functools.partial(jq.evaluate, gains, self.configs[law], winds)
+                    call = flight_call("jaxquad", self.configs[law], dtype, batch, s.law2_gains)
                     first, times, out = timed(call, s.repeats)
                     ise = np.asarray(out.ise, dtype=np.float64)
                     self.ise[(law, dtype, batch)] = (ise, np.asarray(out.diverged))
@@ -161,17 +164,16 @@ class Bench:
 
     def _peer(self, peer, law, batch) -> None:
         cfg = self.configs[law]
+        if peer == "numba":  # the fast peer in each dtype, on its own layout of the grid
+            for dtype in self.s.dtypes:
+                call = flight_call("numba", cfg, dtype, batch, self.s.law2_gains)
+                _, times, _ = timed(call, self.s.peer_repeats)  # warm-up: compile, threads
+                self.rec.forward_row("numba", law, dtype, batch, self.n_steps, None, times)
+            return
         kw = {"law": law, "dt": cfg.dt, "duration": cfg.duration}
         g = peer_gains(gains_for(law, self.s.law2_gains, np.float64))
         grids = wind_grids(bench_winds(batch), cfg)
         if peer == "numpy" and not self._numpy_fits(g, grids, kw, batch):
-            return
-        if peer == "numba":  # the fast peer in each dtype, on its own layout of the grid
-            for dtype in self.s.dtypes:
-                wind = peers.time_major(grids, dtype)
-                call = functools.partial(peers.numba_evaluate, g, wind, **kw)
-                _, times, _ = timed(call, self.s.peer_repeats)  # warm-up: compile, threads
-                self.rec.forward_row("numba", law, dtype, batch, self.n_steps, None, times)
             return
         call = functools.partial(peer_fn(peer), g, grids, **kw)
         _, times, _ = timed(call, self.s.peer_repeats, warmup=peer == "numba-scalar")

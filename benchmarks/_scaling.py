@@ -17,8 +17,7 @@ import time
 
 import numpy as np
 
-from benchmarks import peers
-from benchmarks._flights import bench_winds, gains_for, peer_gains, wind_grids
+from benchmarks._flights import flight_call, gains_for
 from benchmarks._timing import timed
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -38,22 +37,6 @@ def _config(s, duration):
     return jq.Config(law=1, duration=duration, dt=s.dt)
 
 
-def _jaxquad_call(cfg, dtype, batch):
-    import jaxquad as jq
-
-    return functools.partial(
-        jq.evaluate, gains_for(1, dtype=np.dtype(dtype)), cfg, bench_winds(batch)
-    )
-
-
-def _numba_call(cfg, dtype, batch):
-    grid = peers.time_major(wind_grids(bench_winds(batch), cfg), dtype)
-    kw = {"law": 1, "dt": cfg.dt, "duration": cfg.duration}
-    return functools.partial(
-        peers.numba_evaluate, peer_gains(gains_for(1, dtype=np.float64)), grid, **kw
-    )
-
-
 def alternated(bench) -> None:
     """jaxquad ``evaluate`` and the fast numba peer timed in turn, ``alt_rounds`` rounds
     per batch and dtype, in this process: the ratio of each round and their median."""
@@ -61,10 +44,7 @@ def alternated(bench) -> None:
     cfg = bench.configs[1]
     for batch in s.alt_batches:
         for dtype in s.dtypes:
-            calls = {
-                "jaxquad": _jaxquad_call(cfg, dtype, batch),
-                "numba": _numba_call(cfg, dtype, batch),
-            }
+            calls = {impl: flight_call(impl, cfg, dtype, batch) for impl in ("jaxquad", "numba")}
             for call in calls.values():
                 timed(call, 0)  # compile, start threads
             load0, times = _load(), {k: [] for k in calls}
@@ -94,15 +74,9 @@ def batch_sweep(bench) -> None:
     for batch in s.sweep_batches:
         for impl in ("jaxquad", "numba", "numpy"):
             for dtype in s.dtypes if impl != "numpy" else ("float64",):
-                if impl == "numpy":
-                    if batch > 1024:
-                        continue
-                    grid = wind_grids(bench_winds(batch), cfg)
-                    g = peer_gains(gains_for(1, dtype=np.float64))
-                    call = functools.partial(peers.numpy_evaluate, g, grid, law=1, dt=cfg.dt,
-                                             duration=cfg.duration)  # fmt: skip
-                else:
-                    call = (_jaxquad_call if impl == "jaxquad" else _numba_call)(cfg, dtype, batch)
+                if impl == "numpy" and batch > 1024:
+                    continue
+                call = flight_call(impl, cfg, dtype, batch)
                 first, times, _ = timed(call, s.sweep_repeats, warmup=impl != "numpy")
                 med = statistics.median(times)
                 row = {"impl": impl, "dtype": dtype, "batch": batch, "n_steps": cfg.n_steps,
@@ -120,9 +94,7 @@ def duration_sweep(bench) -> None:
         cfg = _config(s, duration)
         for impl in ("jaxquad", "numba"):
             for dtype in s.dtypes:
-                call = (_jaxquad_call if impl == "jaxquad" else _numba_call)(
-                    cfg, dtype, s.duration_batch
-                )
+                call = flight_call(impl, cfg, dtype, s.duration_batch)
                 first, times, _ = timed(call, s.sweep_repeats)
                 med = statistics.median(times)
                 rec.data["scaling"]["duration"].append(
@@ -178,12 +150,11 @@ def single_flights(bench) -> None:
     for dtype in s.dtypes:
         g = gains_for(1, dtype=np.dtype(dtype))
         w = jq.Wind.create(speed=5.0, turbulence=0.2)
-        calls = {"rollout B=1": functools.partial(jq.rollout, g, cfg, w)}
+        calls = {"rollout B=1": (functools.partial(jq.rollout, g, cfg, w), 1)}
         for batch in (1, 16):
-            calls[f"evaluate B={batch}"] = _jaxquad_call(cfg, dtype, batch)
-        for what, call in calls.items():
+            calls[f"evaluate B={batch}"] = (flight_call("jaxquad", cfg, dtype, batch), batch)
+        for what, (call, batch) in calls.items():
             first, times, _ = timed(call, s.repeats)
-            batch = 16 if what.endswith("16") else 1
             med = statistics.median(times)
             rows.append({"what": what, "dtype": dtype, "n_steps": cfg.n_steps, "median_s": med,
                          "first_call_s": first,

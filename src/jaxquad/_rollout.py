@@ -138,10 +138,11 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
         kin = kinematics(x1.vehicle, w1, config)
         dead1 = dead | (valid & ~is_healthy(x1, kin.p, kin.att, r1.p, config))
         dead_at = jnp.where(dead1 & ~dead, k + 1, dead_at)
-        x1 = jax.tree.map(lambda a, b: jnp.where(dead1 | ~valid, a, b), x, x1)
+        frozen = dead1 | ~valid
+        x1 = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), x, x1)
         buf1 = jax.tree.map(lambda a, b: jnp.where(valid, a, b), buf1, buf)
         # a frozen step keeps x, whose |theta| the peak already holds: no second kinematics
-        theta1 = jnp.where(dead1 | ~valid, jnp.zeros_like(kin.att[1]), kin.att[1])
+        theta1 = jnp.where(frozen, jnp.zeros_like(kin.att[1]), kin.att[1])
         if sampled:
             sig = sig._replace(u=u_k)
         else:
@@ -214,15 +215,14 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     u_n, u_mix, _ = actuation(xn, jnp.asarray(n), buf_n, at(-1), wn)
     _, sig_n = f(xn, at(-1), wn, None if u_mix is None else actuator_input(u_mix, config))
     sig_n = sig_n if u_n is None else sig_n._replace(u=u_n)
-    xs_all = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), outs[0], xn)
-    w_all = jnp.concatenate([outs[1], wn[None]])
-    sig_all = jax.tree.map(lambda a, b: jnp.concatenate([a, b[None]]), outs[2], sig_n)
+    xs_all, w_all, sig_all = jax.tree.map(
+        lambda a, b: jnp.concatenate([a, b[None]]), outs, (xn, wn, sig_n)
+    )
     return costs, dead_at, (xs_all, w_all, sig_all, ref_full)
 
 
 def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
-    xs, ws, sig, ref = outs
-    blocks = xs
+    blocks, ws, sig, ref = outs
     kin = jax.vmap(lambda v, w: kinematics(v, w, config))(blocks.vehicle, ws)
     t = jnp.arange(config.n_steps + 1, dtype=dtype) * jnp.asarray(config.dt, dtype)
     inf = jnp.asarray(math.inf, dtype)
