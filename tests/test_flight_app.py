@@ -143,6 +143,7 @@ def _costs(**kw):
         peak_pitch=jnp.asarray([0.3, 0.9, 1.3]),
         saturation=jnp.asarray([0.0, 0.1, 0.5]),
         effort=jnp.asarray([2.0, 4.0, 99.0]),
+        peak_roll=jnp.zeros(3),
     )
     base.update(kw)
     return jq.Costs(**base)

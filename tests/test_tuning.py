@@ -171,7 +171,10 @@ def test_tune_help_shows_defaults_and_bundled_names(capsys):
     assert exc.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "a TOML file or a bundled job name (flight, law1, law2, paper, smoke)" in text
-    assert "--out DIR output folder (default: results/tuning/<job name>)" in text
+    assert (
+        "--out DIR output folder (default: runs/<job name>, ignored by git; pass "
+        "results/tuning/<job name> to update the committed results)" in text
+    )
     assert (
         "--resume continue from the folder's checkpoint (starts afresh when there is none)" in text
     )
@@ -360,13 +363,19 @@ def _row(law, w, mean, div, n=2):
     return {"law": law, "wind_speed": w, "ise_mean": mean, "n_seeds": n, "n_diverged": div}
 
 
-def test_report_names_gains_symbols_heldout_table_and_penalty(tmp_path):
+@pytest.mark.parametrize("layout", ["paths", "before paths"])
+def test_report_names_gains_symbols_heldout_table_and_penalty(tmp_path, layout):
     gains = {"lambda_v": 9.0, "alpha_v": 5.0, "mu_v": 0.5, "lam": 100.0, "k_v": 99.5, "k_q": 2.84}
-    heldout = {
-        "seeds": [1000, 1001], "turbulence": 0.2, "paper_gains": jq.Gains.paper().to_dict(),
+    rows = {
         "tuned": [_row(1, 0.0, 0.0125, 0), _row(2, 10.0, 0.5, 1)],
         "paper": [_row(1, 0.0, 0.02, 0), _row(2, 10.0, None, 2)],
-    }  # fmt: skip
+    }
+    heldout = {"seeds": [1000, 1001], "turbulence": 0.2, "paper_gains": jq.Gains.paper().to_dict()}
+    if layout == "paths":  # heldout.json as tune writes it: one block per held-out path
+        heldout.update(train_paths=["helix"], heldout_paths=["helix"],
+                       paths={"helix": {"trained": True, **rows}})  # fmt: skip
+    else:  # a heldout.json written before jobs had several paths still reads
+        heldout.update(rows)
     summary = {
         "tuned_fields": ["lambda_v", "lam", "k_v", "k_q"], "objective_ga": 0.3,
         "objective_refined": 0.25, "kept": "refined", "objective_paper": 500.0,
@@ -386,6 +395,8 @@ def test_report_names_gains_symbols_heldout_table_and_penalty(tmp_path):
     ]
     text = "\n".join(lines)
     assert "gust seeds 1000-1001" in text and "paper's gains 500 (mostly penalty)" in text
+    assert ("path helix (trained on):" in lines) == (layout == "paths")
+    assert "objective J (training winds): GA 0.3" in text
     assert "divergence penalty config.penalty = 10000 m^2, not a measured error" in lines[-1]
 
 

@@ -25,7 +25,13 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._actuators import mix, motor_lag, rotor_commands
-from jaxquad._control import altitude_thrust, ii_pitch_torque, roll_torque, yaw_torque
+from jaxquad._control import (
+    altitude_thrust,
+    bank_command,
+    ii_pitch_torque,
+    roll_torque,
+    yaw_torque,
+)
 from jaxquad._cost import cost_integrands
 from jaxquad._dynamics import (
     kinematics,
@@ -106,16 +112,26 @@ def _commands(b, kin, ref, gains, delta0, config) -> _Commands:
     return _Commands(eps, v_c, speed_in, speed_dot, jerk, heading_dot)
 
 
-def _demand(b, kin, ref, jerk, gains, nominal, config):
+def _roll(b, kin, w, nominal, config):
+    """u2: roll held at zero, or tracking the side-slip loop's bank (docs/model.md §7)."""
+    if config.lateral == "none":
+        return roll_torque(kin.att, kin.rates, nominal, config)
+    u = loop_velocity(kin, w, config)
+    air = jnp.stack([kin.vel[0] - w[0], kin.vel[1] - w[1]])
+    r = kin.rates[2] if config.lateral_rate == "measured" else b.heading[1]
+    phi_c = bank_command(kin.speed, u, air, kin.att, r, nominal, config)
+    return roll_torque(kin.att, kin.rates, nominal, config, phi_c)
+
+
+def _demand(b, kin, ref, w, jerk, gains, nominal, config):
     """The controller's u_c = (u1, u2, u3, u4) (docs/model.md §7, §16)."""
     zeta = b.zeta[0] if config.altitude_ki > 0 else None
     u1 = altitude_thrust(kin.p[2], kin.vel[2], ref, kin.att, nominal, config, zeta)
-    if config.plant == "rigid-body":
-        u2 = roll_torque(kin.att, kin.rates, nominal, config)
-    else:
-        u2 = 0 * u1
+    u2 = _roll(b, kin, w, nominal, config) if config.plant == "rigid-body" else 0 * u1
+    # the forward force is u1 sin(theta) cos(phi): rho = m / (u1 cos phi) with the loop
+    u1_fwd = u1 if config.lateral == "none" else u1 * jnp.cos(kin.att[0])
     u3 = ii_pitch_torque(
-        kin.speed, kin.att, kin.rates, u1, b.speed, jerk, gains, nominal, config.ii_form
+        kin.speed, kin.att, kin.rates, u1_fwd, b.speed, jerk, gains, nominal, config.ii_form
     )
     u4 = yaw_torque(kin.att, kin.rates, b.heading, nominal, config)
     return jnp.stack([u1, u2, u3, u4])
@@ -126,7 +142,7 @@ def control_demand(b, ref, w, gains, nominal, delta0, config):
     a step's start."""
     kin = kinematics(b.vehicle, w, config)
     cmd = _commands(b, kin, ref, gains, delta0, config)
-    return _demand(b, kin, ref, cmd.jerk, gains, nominal, config)
+    return _demand(b, kin, ref, w, cmd.jerk, gains, nominal, config)
 
 
 def actuator_input(u, config):
@@ -158,7 +174,7 @@ def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None):
             raise ValueError("field: control='sampled' needs the held actuator input 'hold'")
         demand, act = jnp.zeros(4, b.vehicle.dtype), hold
     else:
-        demand = _demand(b, kin, ref, cmd.jerk, gains, nominal, config)
+        demand = _demand(b, kin, ref, w, cmd.jerk, gains, nominal, config)
         act = actuator_input(demand, config)
     if config.actuators == "rotors":
         u, rotor_dot = mix(b.rotors, config), motor_lag(b.rotors, act, config)
@@ -194,7 +210,7 @@ def start_state(ref0, w0, gains, config, dtype, plant):
     eps0 = kin.p[:2] - ref0.p[:2]
     zeros2 = jnp.zeros(2, dtype)
     delta0 = (
-        law2_delta0(eps0, loop_velocity(kin, config), ref0, gains, config.law2_start)
+        law2_delta0(eps0, loop_velocity(kin, w0, config), ref0, gains, config.law2_start)
         if config.law == 2
         else zeros2
     )

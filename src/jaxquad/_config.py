@@ -28,6 +28,10 @@ BUILTIN_PATHS = ("helix", "figure8", "line")
 STARTS = ("hover", "trim")
 ACTUATORS = ("ideal", "rotors")
 CONTROLS = ("continuous", "sampled")
+LATERALS = ("none", "ground", "air")
+LATERAL_RATES = ("measured", "command")
+# docs/model.md §7: which wind coupling each side-slip loop takes on the rigid body
+LATERAL_COUPLING = {"none": "along-heading", "ground": "along-heading", "air": "air-relative"}
 
 # docs/model.md §17: the fields the "flight" preset sets (everything else stays default).
 FLIGHT_PRESET = {
@@ -38,6 +42,18 @@ FLIGHT_PRESET = {
     "control": "sampled",
     "delay": 0.02,
     "altitude_ki": 8.0,
+}
+# docs/model.md §17: what the preset adds on the rigid body (its default plant); with
+# plant="nonholonomic" the preset is FLIGHT_PRESET alone, the idealisation of before.
+FLIGHT_RIGID_BODY = {
+    "plant": "rigid-body",
+    "lateral": "air",
+    "lateral_gain": 1.0,
+    "lateral_rate": "command",
+    "bank_limit": 0.6,
+    "lateral_drag_ff": 1.0,
+    "kp_phi": 64.0,
+    "kd_phi": 16.0,
 }
 
 
@@ -92,6 +108,15 @@ class Config:
     printed eq. 40), ``law2_start`` ("reference" default, "bumpless": Delta(t0)),
     ``law2_a_form`` ("derived" default, "paper": law 2's A_i as printed).
 
+    Side-slip loop of the rigid body (docs/model.md §7): ``lateral`` ("none" default:
+    roll held at zero; "ground" / "air": bank to cancel the ground / air side-slip, a
+    coordinated turn), ``lateral_gain`` k_y [1/s], ``bank_limit`` phi_max [rad] in
+    (0, pi/2), ``lateral_drag_ff`` k_ff (weight of the lateral-drag feed-forward) and
+    ``lateral_rate`` ("measured": psi_dot, "command": the heading filter's chi_d_dot, as
+    the turn rate r of the centripetal term). On the rigid body ``wind_coupling`` names
+    the velocity the loops act on: "along-heading" (ground) with ``lateral`` "none" or
+    "ground", "air-relative" (air) with ``lateral="air"``.
+
     Scenario: ``path`` ("helix" default, "figure8", "line", or any callable
     ``t -> (3,)`` position such as :func:`jaxquad.waypoint_path`), ``path_params``
     (overrides of a built-in path's parameters, e.g. ``{"radius": 3.0}``),
@@ -128,6 +153,12 @@ class Config:
     mass_scale: float = 1.0
     drag_scale: float = 1.0
     altitude_ki: float = 0.0
+    # side-slip loop of the rigid body, docs/model.md §7 (the default keeps roll at zero)
+    lateral: str = "none"
+    lateral_gain: float = 3.0
+    bank_limit: float = 0.6
+    lateral_drag_ff: float = 1.0
+    lateral_rate: str = "measured"
     arm_length: float = 0.18
     thrust_to_weight: float = 2.0
     yaw_moment_ratio: float = 0.016
@@ -173,11 +204,9 @@ class Config:
         _choice("start", self.start, STARTS)
         _choice("actuators", self.actuators, ACTUATORS)
         _choice("control", self.control, CONTROLS)
-        if self.plant == "rigid-body" and self.wind_coupling != "along-heading":
-            raise ValueError(
-                "config.wind_coupling: 'air-relative' applies to plant='nonholonomic' only "
-                "(the rigid-body plant couples wind through its drag)"
-            )
+        _choice("lateral", self.lateral, LATERALS)
+        _choice("lateral_rate", self.lateral_rate, LATERAL_RATES)
+        self._check_lateral()
         if isinstance(self.path, str):
             _choice("path", self.path, BUILTIN_PATHS)
         elif not callable(self.path):
@@ -228,6 +257,31 @@ class Config:
         for name in ("drag_x", "drag_y", "drag_z", "thrust_min_g", "delay", "altitude_ki"):
             _nonnegative(name, getattr(self, name))
 
+    def _check_lateral(self) -> None:
+        """The side-slip loop's pairings and ranges (docs/model.md §7)."""
+        if self.plant != "rigid-body" and self.lateral != "none":
+            raise ValueError(
+                f"config.lateral: {self.lateral!r} needs config.plant='rigid-body' (the "
+                f"{self.plant} plant cannot side-slip); accepted with plant={self.plant!r}: "
+                "'none'"
+            )
+        if self.plant == "rigid-body" and LATERAL_COUPLING[self.lateral] != self.wind_coupling:
+            accepted = [k for k, v in LATERAL_COUPLING.items() if v == self.wind_coupling]
+            raise ValueError(
+                f"config.wind_coupling: {self.wind_coupling!r} with config.lateral="
+                f"{self.lateral!r} on the rigid body is not a pairing; accepted: "
+                f"wind_coupling={LATERAL_COUPLING[self.lateral]!r} with lateral="
+                f"{self.lateral!r}, or lateral in {accepted} with wind_coupling="
+                f"{self.wind_coupling!r}"
+            )
+        _positive("lateral_gain", self.lateral_gain)
+        _nonnegative("lateral_drag_ff", self.lateral_drag_ff)
+        _positive("bank_limit", self.bank_limit)
+        if not self.bank_limit < math.pi / 2:
+            raise ValueError(
+                f"config.bank_limit: accepted range (0, pi/2) rad, got {self.bank_limit!r}"
+            )
+
     def _check_delay(self) -> None:
         if self.delay == 0:
             return
@@ -244,11 +298,25 @@ class Config:
 
     @classmethod
     def flight(cls, **overrides) -> Config:
-        """The physical loop of docs/model.md §17: air-relative wind, trimmed start, law 2
-        bumpless, rotors, sampled control with 20 ms delay, altitude integral 8 s^-3;
-        ``overrides`` are applied on top (``control="continuous"`` without a ``delay``
-        also drops the preset's delay, which needs sampled control)."""
-        fields = {**FLIGHT_PRESET, **overrides}
+        """The physical loop of docs/model.md §17: the rigid body with the air side-slip
+        loop (k_y = 1/s, r = chi_d_dot, bank limit 0.6 rad, roll loop 64/16), air-relative
+        wind, trimmed start, law 2 bumpless, rotors, sampled control with 20 ms delay,
+        altitude integral 8 s^-3. ``overrides`` are applied on top:
+        ``plant="nonholonomic"`` is the preset of the idealised plant (no side-slip loop,
+        the roll gains at their defaults); ``lateral`` without ``wind_coupling`` takes its
+        pairing ("ground": along-heading) and ``wind_coupling`` without ``lateral`` its
+        loop; ``control="continuous"`` without a ``delay`` also drops the preset's delay,
+        which needs sampled control."""
+        fields = dict(FLIGHT_PRESET)
+        if overrides.get("plant", "rigid-body") == "rigid-body":
+            fields.update(FLIGHT_RIGID_BODY)
+            if "lateral" in overrides and "wind_coupling" not in overrides:
+                fields["wind_coupling"] = LATERAL_COUPLING.get(overrides["lateral"])
+            elif "wind_coupling" in overrides and "lateral" not in overrides:
+                fields["lateral"] = (
+                    "air" if overrides["wind_coupling"] == "air-relative" else ("ground")
+                )
+        fields.update(overrides)
         if overrides.get("control") == "continuous" and "delay" not in overrides:
             fields["delay"] = 0.0
         return cls(**fields)

@@ -3,9 +3,11 @@
 Every law here is the controller's: ``phys`` is the nominal vehicle the controller knows
 (the Config's constants), never the plant's (docs/model.md §15).
 
-Roll is held at zero (rigid-body plant only), altitude by feedback linearisation, yaw by
+Roll (rigid-body plant only) is held at zero, or tracks the bank command of the side-slip
+loop (a coordinated turn, docs/model.md §7), altitude by feedback linearisation, yaw by
 a PD law on the filtered heading, and the forward speed through pitch by Immersion &
-Invariance: x1 = V - V_d, x2 = theta, x3 = theta_dot, rho = m / u1, target
+Invariance: x1 = V - V_d, x2 = theta, x3 = theta_dot, rho = m / u1 (m / (u1 cos phi)
+with the side-slip loop, whose forward force is u1 sin(theta) cos(phi)), target
 x1_ddot + kQ x1_dot + kV x1 = 0 (eq. 39 with V = kV xi1^2 / 2, Q = kQ) and the
 off-manifold coordinate Z = x3 - pi(x1, x2) driven by Z_dot = -lambda Z (eq. 37).
 """
@@ -30,11 +32,35 @@ def altitude_thrust(z, z_dot, ref, att, phys, config, zeta=None):
     return jnp.clip(m * acc / tilt, config.thrust_min_g * m * g, config.thrust_max_g * m * g)
 
 
-def roll_torque(att, rates, phys, config):
-    """u2 = -Ix (kp_phi phi + kd_phi phi_dot) - theta_dot psi_dot (Iy - Iz)."""
-    return -phys.ix * (config.kp_phi * att[0] + config.kd_phi * rates[0]) - rates[1] * rates[2] * (
-        phys.iy - phys.iz
+def bank_command(speed, u, air_xy, att, turn_rate, phys, config):
+    """phi_c of the side-slip loop (docs/model.md §7), with h = (cos psi, sin psi) and
+    l = (-sin psi, cos psi) (the left of the heading):
+
+        v_lat = l . u,  v_lat,air = l . air_xy,
+        a_lat = V r + k_ff dy v_lat,air - k_y v_lat,
+        phi_c = clip(-atan(a_lat cos(theta) / g), -phi_max, phi_max)
+
+    ``speed`` V = u . h; ``u`` (2,) the velocity the loops act on; ``air_xy`` (2,) the
+    air velocity (v - w)_xy, whose side-slip the drag feed-forward cancels; ``turn_rate``
+    r (psi_dot or chi_d_dot, ``lateral_rate``). A left turn (r > 0) banks phi_c < 0."""
+    c, s = jnp.cos(att[2]), jnp.sin(att[2])
+    v_lat = -s * u[0] + c * u[1]
+    v_lat_air = -s * air_xy[0] + c * air_xy[1]
+    a_lat = (
+        speed * turn_rate
+        + config.lateral_drag_ff * phys.drag_y * v_lat_air
+        - config.lateral_gain * v_lat
     )
+    phi_c = -jnp.arctan(a_lat * jnp.cos(att[1]) / phys.gravity)
+    return jnp.clip(phi_c, -config.bank_limit, config.bank_limit)
+
+
+def roll_torque(att, rates, phys, config, phi_c=None):
+    """u2 = -Ix (kp_phi (phi - phi_c) + kd_phi phi_dot) - theta_dot psi_dot (Iy - Iz);
+    phi_c = 0 (roll held at zero) when ``phi_c`` is None."""
+    phi_err = att[0] if phi_c is None else att[0] - phi_c
+    coupling = rates[1] * rates[2] * (phys.iy - phys.iz)
+    return -phys.ix * (config.kp_phi * phi_err + config.kd_phi * rates[0]) - coupling
 
 
 def yaw_torque(att, rates, heading, phys, config):

@@ -8,7 +8,8 @@ on its state is frozen; its ISE and planar ISE are the fixed ``penalty`` [m^2] (
 max_position_error^2, the largest ISE a flight that did not diverge can have) and its
 heading ISE is pi^2 rad^2, the bound of wrap(.)^2.
 
-Besides the ISE a flight reports (docs/model.md §18) its peak pitch max |theta| [rad],
+Besides the ISE a flight reports (docs/model.md §18) its peak pitch max |theta| and peak
+roll max |phi| [rad] (0 on the nonholonomic plant),
 its saturation (the fraction of steps whose demand did not fit the rotors) and its
 effort (1/T) integral sum_i ((T_c,i - m g / 4) / (m g / 4))^2 dt, accumulated in the
 scan carry.
@@ -28,7 +29,8 @@ from jaxquad._guidance import wrap
 class Costs(NamedTuple):
     """Costs of one flight (or a batch, with leading axes): ise, ise_planar, ise_heading
     [m^2, m^2, rad^2], the ``diverged`` flag (bool), peak_pitch [rad], saturation
-    [fraction of steps] and effort [1] (docs/model.md §18; until divergence)."""
+    [fraction of steps], effort [1] and peak_roll [rad] (docs/model.md §18; until
+    divergence)."""
 
     ise: jax.Array
     ise_planar: jax.Array
@@ -37,14 +39,17 @@ class Costs(NamedTuple):
     peak_pitch: jax.Array
     saturation: jax.Array
     effort: jax.Array
+    peak_roll: jax.Array
 
 
 class FlightStats(NamedTuple):
-    """Running extras of the scan carry: max |theta|, saturated steps, effort integral."""
+    """Running extras of the scan carry: max |theta|, saturated steps, effort integral,
+    max |phi|."""
 
     peak_pitch: jax.Array
     saturated_steps: jax.Array
     effort: jax.Array
+    peak_roll: jax.Array
 
 
 def cost_integrands(p, psi, ref):
@@ -69,17 +74,19 @@ def is_healthy(x, p, att, ref_p, config):
     )
 
 
-def stats_init(theta0) -> FlightStats:
+def stats_init(phi0, theta0) -> FlightStats:
     z = jnp.zeros_like(theta0)
-    return FlightStats(jnp.abs(theta0), z, z)
+    return FlightStats(jnp.abs(theta0), z, z, jnp.abs(phi0))
 
 
-def stats_update(stats: FlightStats, theta1, saturated, effort, live, dt) -> FlightStats:
-    """One step: the new |theta|, and the step's saturation and effort where ``live``."""
+def stats_update(stats: FlightStats, phi1, theta1, saturated, effort, live, dt) -> FlightStats:
+    """One step: the new |phi| and |theta|, and the step's saturation and effort where
+    ``live``."""
     return FlightStats(
         jnp.maximum(stats.peak_pitch, jnp.abs(theta1)),
         stats.saturated_steps + jnp.where(live & saturated, 1.0, 0.0).astype(theta1.dtype),
         stats.effort + jnp.where(live, effort * dt, 0.0),
+        jnp.maximum(stats.peak_roll, jnp.abs(phi1)),
     )
 
 
@@ -91,4 +98,5 @@ def final_costs(accumulators, diverged, stats: FlightStats, config) -> Costs:
     return Costs(
         ise[0], ise[1], ise[2], diverged, stats.peak_pitch,
         stats.saturated_steps / config.n_steps, stats.effort / config.duration,
+        stats.peak_roll,
     )  # fmt: skip

@@ -8,7 +8,9 @@ Unbatched.
   the drag along the heading; with ``"air-relative"`` V is the airspeed V_a and the
   vehicle drifts with the wind (fixed-wing wind triangle).
 * rigid-body: the 6-DOF model, eqs. 20-21 (no rotor gyroscopic term), with
-  a_aero = -R D R^T (v - w); state (12,) = (p, v, (phi, theta, psi), their rates).
+  a_aero = -R D R^T (v - w); state (12,) = (p, v, (phi, theta, psi), their rates). The
+  loops act on u = v_xy, or on the air velocity u = (v - w)_xy with
+  ``wind_coupling="air-relative"`` (docs/model.md §2b); the forward speed is V = u . h.
 
 ``u = (u1, u2, u3, u4)``: thrust [N] and torques [N m]; ``w``: wind (3,) [m/s].
 """
@@ -53,7 +55,16 @@ def kinematics(v, w, config) -> Kinematics:
         )  # fmt: skip
     p, vel, att, rates = v[0:3], v[3:6], v[6:9], v[9:12]
     psi = att[2]
-    return Kinematics(p, vel, att, rates, vel[0] * jnp.cos(psi) + vel[1] * jnp.sin(psi))
+    u = _rigid_loop_velocity(vel, w, config)
+    return Kinematics(p, vel, att, rates, u[0] * jnp.cos(psi) + u[1] * jnp.sin(psi))
+
+
+def _rigid_loop_velocity(vel, w, config):
+    """u (2,): the rigid body's ground velocity v_xy, or (v - w)_xy with the air-relative
+    coupling (docs/model.md §2b)."""
+    if config.wind_coupling == "air-relative":
+        return jnp.stack([vel[0] - w[0], vel[1] - w[1]])
+    return vel[:2]
 
 
 def initial_vehicle(p0, psi0, config):
@@ -64,13 +75,16 @@ def initial_vehicle(p0, psi0, config):
     return jnp.concatenate([p0, jnp.zeros(5, p0.dtype), jnp.stack([psi0, z, z, z])])
 
 
-def loop_velocity(kin: Kinematics, config):
-    """The planar velocity the speed and heading loops act on (2,): the air velocity
-    V_a h under the air-relative coupling, the ground velocity otherwise."""
-    if config.plant == "nonholonomic" and config.wind_coupling == "air-relative":
-        psi = kin.att[2]
-        return kin.speed * jnp.stack([jnp.cos(psi), jnp.sin(psi)])
-    return kin.vel[:2]
+def loop_velocity(kin: Kinematics, w, config):
+    """The planar velocity the speed and heading loops act on (2,): under the
+    air-relative coupling the air velocity (V_a h on the nonholonomic plant, (v - w)_xy
+    on the rigid body), the ground velocity otherwise (docs/model.md §2b)."""
+    if config.wind_coupling != "air-relative":
+        return kin.vel[:2]
+    if config.plant == "rigid-body":
+        return _rigid_loop_velocity(kin.vel, w, config)
+    psi = kin.att[2]
+    return kin.speed * jnp.stack([jnp.cos(psi), jnp.sin(psi)])
 
 
 def start_vehicle(p0, ref0, w0, plant, config):
@@ -79,9 +93,12 @@ def start_vehicle(p0, ref0, w0, plant, config):
     "hover" (docs/model.md §4): at rest at p0, heading chi_ref(0), thrust m g.
     "trim" (docs/model.md §12): flying the reference velocity, pitch trimmed against
     the drag, tan(theta0) = dx V_air / g, thrust m g / cos(theta0); the plant's constants.
+    The rigid body with a side-slip loop: :func:`_trim_rigid_lateral`.
     """
     if config.start == "hover":
         return initial_vehicle(p0, ref0.chi, config), plant.mass * plant.gravity
+    if config.plant == "rigid-body" and config.lateral != "none":
+        return _trim_rigid_lateral(p0, ref0, w0, plant, config)
     z = jnp.zeros_like(ref0.chi)
     v_xy = ref0.v[:2]
     if config.plant == "rigid-body":
@@ -102,6 +119,36 @@ def start_vehicle(p0, ref0, w0, plant, config):
     else:
         state = jnp.stack([p0[0], p0[1], p0[2], speed, ref0.v[2], theta0, z, psi, z])
     return state, u1
+
+
+def _trim_rigid_lateral(p0, ref0, w0, plant, config):
+    """Trim of the rigid body with the side-slip loop (docs/model.md §12): ground velocity
+    V_ref(0); heading chi_ref(0) ("ground") or that of V_ref,xy(0) - w_xy(0) ("air",
+    crabbed: no air side-slip); with the air velocity's heading-frame components a_f, a_l,
+    tan(theta0) = dx a_f / g, tan(phi0) = -dy cos(theta0) a_l / g (rolled into the cross
+    wind) and u1 = m g / (cos theta0 cos phi0). Rates zero."""
+    z = jnp.zeros_like(ref0.chi)
+    air = ref0.v[:2] - w0[:2]
+    psi = jnp.arctan2(air[1], air[0]) if config.lateral == "air" else ref0.chi
+    c, s = jnp.cos(psi), jnp.sin(psi)
+    a_f, a_l = air[0] * c + air[1] * s, -air[0] * s + air[1] * c
+    theta0 = jnp.arctan(plant.drag_x * a_f / plant.gravity)
+    phi0 = jnp.arctan(-plant.drag_y * jnp.cos(theta0) * a_l / plant.gravity)
+    u1 = plant.mass * plant.gravity / (jnp.cos(theta0) * jnp.cos(phi0))
+    state = jnp.concatenate([p0, ref0.v, jnp.stack([phi0, theta0, psi, z, z, z])])
+    return state, u1
+
+
+def trim_residual(p0, ref0, w0, plant, config):
+    """The acceleration [m/s^2] of the trimmed rigid body (3,), in the heading frame
+    (forward, left, up): what the trim leaves unbalanced (docs/model.md §12). The trim
+    balances the drag as if it acted per heading-frame axis; the body-axis drag
+    R D R^T with dx != dz does not, so a pitched (or rolled) trim keeps a residual."""
+    state, u1 = start_vehicle(p0, ref0, w0, plant, config)
+    acc = vehicle_derivative(state, jnp.stack([u1, 0 * u1, 0 * u1, 0 * u1]), w0, plant, config)
+    c, s = jnp.cos(state[8]), jnp.sin(state[8])
+    a = acc[3:6]
+    return jnp.stack([a[0] * c + a[1] * s, -a[0] * s + a[1] * c, a[2]])
 
 
 def rotation(att):

@@ -52,8 +52,8 @@ class Trajectory(NamedTuple):
     applied_inputs (N+1, 4) what reaches the plant at t_k (the delayed held demand, or
     M T of the rotors); rotor_thrust (N+1, 4) the rotors' thrusts T [N] (zeros with ideal
     actuators); error (N+1, 3) p - p_ref [m]; heading_error (N+1,) wrap(psi - chi_ref)
-    [rad]; ise, ise_planar, ise_heading, diverged, peak_pitch, saturation, effort: the
-    costs (docs/model.md §8, §18); diverged_at: time of divergence [s] (inf if none).
+    [rad]; ise, ise_planar, ise_heading, diverged, peak_pitch, saturation, effort,
+    peak_roll: the costs (docs/model.md §8, §18); diverged_at: time of divergence [s] (inf if none).
     After divergence the series hold the frozen state.
     """
 
@@ -79,6 +79,7 @@ class Trajectory(NamedTuple):
     peak_pitch: jax.Array
     saturation: jax.Array
     effort: jax.Array
+    peak_roll: jax.Array
     diverged_at: jax.Array
 
 
@@ -141,15 +142,17 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
         frozen = dead1 | ~valid
         x1 = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), x, x1)
         buf1 = jax.tree.map(lambda a, b: jnp.where(valid, a, b), buf1, buf)
-        # a frozen step keeps x, whose |theta| the peak already holds: no second kinematics
+        # a frozen step keeps x, whose |phi|, |theta| the peaks already hold: no second
+        # kinematics
         theta1 = jnp.where(frozen, jnp.zeros_like(kin.att[1]), kin.att[1])
+        phi1 = jnp.where(frozen, jnp.zeros_like(kin.att[0]), kin.att[0])
         if sampled:
             sig = sig._replace(u=u_k)
         else:
             u_mix = sig.u
         sat = saturated(u_mix, config) if config.actuators == "rotors" else jnp.asarray(False)
         stats = stats_update(
-            stats, theta1, sat, effort_integrand(u_mix, config), valid & ~dead1, dt
+            stats, phi1, theta1, sat, effort_integrand(u_mix, config), valid & ~dead1, dt
         )
         out = (x, w0, sig) if record else None
         return (x1, g1, dead1, dead_at, buf1, stats), out
@@ -201,8 +204,8 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     if sampled:
         u_0 = control_demand(x0, at(0), gp.mean + g0, gains, nominal, delta0, config)
         buf0 = delay_init(u_0, config.delay_steps)
-    theta0 = kinematics(x0.vehicle, gp.mean + g0, config).att[1]
-    carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1), buf0, stats_init(theta0))
+    att0 = kinematics(x0.vehicle, gp.mean + g0, config).att
+    carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1), buf0, stats_init(att0[0], att0[1]))
     (xn, gn, dead, dead_at, buf_n, stats), outs = jax.lax.scan(
         block, carry0, (jnp.arange(xs[0].shape[0]), xs)
     )

@@ -12,8 +12,8 @@ Per law:
   diverged on the whole grid: the true margin is at least that.
 * **corners**: the plant's mass (and inertias) x 0.8 or 1.2 and drag x 0.6 or 1.6, the
   controller keeping the nominal values (model mismatch, docs/model.md §15), each with the
-  ISE mean over the flights that flew, the count of diverged flights, the peak pitch (max
-  over the flights that flew) and the ratio of its ISE mean to the nominal plant's.
+  ISE mean over the flights that flew, the count of diverged flights, the peak pitch and
+  peak roll (max over the flights that flew) and the ratio of its ISE mean to the nominal plant's.
 
 The library functions raise ``ValueError`` on bad input and print nothing. Evaluation is
 :func:`jaxquad.evaluate` on a :func:`jaxquad.wind_batch`; summaries are
@@ -35,7 +35,8 @@ MASS_SCALES = (0.8, 1.2)
 DRAG_SCALES = (0.6, 1.6)
 CORNERS = tuple((m, d) for m in MASS_SCALES for d in DRAG_SCALES)
 ROW_FIELDS = (
-    "mass_scale", "drag_scale", "ise_mean", "n_diverged", "peak_pitch_max", "ratio_to_nominal",
+    "mass_scale", "drag_scale", "ise_mean", "n_diverged", "peak_pitch_max", "peak_roll_max",
+    "ratio_to_nominal",
 )  # fmt: skip
 REPORT_FIELDS = ("law", "delay_margin", "nominal", "corners")
 
@@ -229,6 +230,7 @@ def corner_rows(costs, law, mask=None) -> tuple[dict, list[dict]]:
                 "ise_mean": r["ise_mean"],
                 "n_diverged": r["n_diverged"],
                 "peak_pitch_max": r["peak_pitch_max"],
+                "peak_roll_max": r["peak_roll_max"],
             }
         )
     nom = rows[0]["ise_mean"]
@@ -301,7 +303,7 @@ def format_report(report, header="") -> str:
         lines += [
             f"law {e['law']}: delay margin {text}",
             f"  {'plant':<22} {'ISE mean [m^2]':>14} {'/ nominal':>10} {'diverged':>9} "
-            f"{'peak pitch [rad]':>17}",
+            f"{'peak pitch [rad]':>17} {'peak roll [rad]':>16}",
         ]
         for r in (e["nominal"], *e["corners"]):
             name = "nominal" if r is e["nominal"] else f"mass x{r['mass_scale']:g} drag x"
@@ -309,8 +311,9 @@ def format_report(report, header="") -> str:
                 name += f"{r['drag_scale']:g}"
             ratio = "-" if r["ratio_to_nominal"] is None else f"{r['ratio_to_nominal']:.3g}"
             pitch = "-" if r["peak_pitch_max"] is None else f"{r['peak_pitch_max']:.3f}"
+            roll = "-" if r.get("peak_roll_max") is None else f"{r['peak_roll_max']:.3f}"
             lines.append(
                 f"  {name:<22} {num(r['ise_mean'], '.5g'):>14} {ratio:>10} {r['n_diverged']:>9} "
-                f"{pitch:>17}"
+                f"{pitch:>17} {roll:>16}"
             )
     return "\n".join(lines)

@@ -40,7 +40,8 @@ class Parser(argparse.ArgumentParser):
 # flag dest -> Config field (flags left out keep the scenario's value)
 CONFIG_FLAGS = (
     "plant", "wind_coupling", "ii_form", "law2_start", "path", "duration", "dt", "start",
-    "actuators", "control", "delay", "mass_scale", "drag_scale", "altitude_ki",
+    "actuators", "control", "delay", "mass_scale", "drag_scale", "altitude_ki", "lateral",
+    "lateral_gain", "bank_limit", "lateral_rate", "lateral_drag_ff", "kp_phi", "kd_phi",
 )  # fmt: skip
 
 
@@ -61,8 +62,9 @@ def add_scenario_flags(p, gains=True) -> None:
     g.add_argument(
         "--scenario", choices=SCENARIOS, default="paper",
         help="paper: the paper's idealised loop (Config defaults); flight: Config.flight() "
-        "(air-relative wind, trimmed start, rotors, sampled control with 20 ms delay, "
-        "altitude integral)",
+        "(the rigid body with the air side-slip loop, air-relative wind, trimmed start, "
+        "rotors, sampled control with 20 ms delay, altitude integral; --plant nonholonomic "
+        "for the idealised plant)",
     )  # fmt: skip
     g.add_argument("--plant", choices=["nonholonomic", "rigid-body"])
     g.add_argument("--wind-coupling", choices=["along-heading", "air-relative"])
@@ -81,6 +83,20 @@ def add_scenario_flags(p, gains=True) -> None:
     g.add_argument("--mass-scale", type=float, help="plant mass and inertias x this (> 0)")
     g.add_argument("--drag-scale", type=float, help="plant drag x this (> 0)")
     g.add_argument("--altitude-ki", type=float, help="altitude-loop integral gain [1/s^3]")
+    g.add_argument(
+        "--lateral", choices=["none", "ground", "air"],
+        help="rigid body's side-slip loop: none (roll held at zero), ground or air side-slip "
+        "(air pairs with --wind-coupling air-relative)",
+    )  # fmt: skip
+    g.add_argument("--lateral-gain", type=float, help="side-slip feedback k_y [1/s] (> 0)")
+    g.add_argument("--bank-limit", type=float, help="bank command limit [rad], in (0, pi/2)")
+    g.add_argument(
+        "--lateral-rate", choices=["measured", "command"],
+        help="turn rate of the bank's centripetal term: psi_dot, or the heading command's",
+    )  # fmt: skip
+    g.add_argument("--lateral-drag-ff", type=float, help="lateral-drag feed-forward weight")
+    g.add_argument("--kp-phi", type=float, help="roll loop proportional gain [1/s^2]")
+    g.add_argument("--kd-phi", type=float, help="roll loop derivative gain [1/s]")
     if gains:
         g.add_argument(
             "--gains", default="paper",

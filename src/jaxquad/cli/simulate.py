@@ -59,7 +59,7 @@ def _result(tr, args, cfg, gains, wall) -> dict:
         **{k: float(getattr(tr, k)) for k in ("ise", "ise_planar", "ise_heading")},
         "diverged": diverged,
         "diverged_at": float(tr.diverged_at) if diverged else None,
-        **{k: float(getattr(tr, k)) for k in ("peak_pitch", "saturation", "effort")},
+        **{k: float(getattr(tr, k)) for k in ("peak_pitch", "peak_roll", "saturation", "effort")},
         "settings": {
             "scenario": args.scenario,
             "config": config_settings(cfg),
@@ -94,6 +94,7 @@ def _print_summary(out, args, cfg) -> None:
             f"{out['ise_heading']:.6g} rad^2)"
         )
     print(
-        f"peak pitch {out['peak_pitch']:.4g} rad, rotor saturation {100 * out['saturation']:.3g}% "
+        f"peak pitch {out['peak_pitch']:.4g} rad, peak roll {out['peak_roll']:.4g} rad, "
+        f"rotor saturation {100 * out['saturation']:.3g}% "
         f"of steps, effort {out['effort']:.4g}; {out['wall_seconds']:.2f} s wall incl. compile"
     )

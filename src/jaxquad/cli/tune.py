@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 import time
 
+DEFAULT_OUT = "runs"  # jaxquad tune JOB writes into runs/<job name>/ (git-ignored)
+
 
 def register(sub) -> None:
     from jaxquad.tuning import bundled_jobs
@@ -18,7 +20,9 @@ def register(sub) -> None:
     )  # fmt: skip
     t.add_argument("job", help=f"a TOML file or a bundled job name ({', '.join(bundled_jobs())})")
     t.add_argument(
-        "--out", metavar="DIR", help="output folder (default: results/tuning/<job name>)",
+        "--out", metavar="DIR",
+        help=f"output folder (default: {DEFAULT_OUT}/<job name>, ignored by git; pass "
+        "results/tuning/<job name> to update the committed results)",
     )  # fmt: skip
     t.add_argument(
         "--resume", action="store_true",
@@ -35,7 +39,7 @@ def run(args) -> None:
     job = tuning.find_job(args.job)
     if job.x64:  # the command, not the library, switches x64 on
         jax.config.update("jax_enable_x64", True)
-    out = args.out or os.path.join("results", "tuning", job.name)
+    out = args.out or os.path.join(DEFAULT_OUT, job.name)
     t0 = time.perf_counter()
     summary = tuning.run_job(job, out, resume=args.resume)
     print(tuning.report(out))

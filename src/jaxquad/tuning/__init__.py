@@ -2,25 +2,30 @@
 
 A *job* is a TOML file (``tuning/*.toml``, installed as the package data ``jaxquad.jobs``:
 ``find_job("paper")`` or a path). It names the laws, the gains to tune and their bounds,
-the scenario and ``[config]`` fields, the training and held-out winds (mean speeds x gust
-seeds), optional ``[objective]`` weights and ``[randomize]`` plant ranges, and the GA and
-refinement settings. Its objective J(gains) is the mean flight cost (ISE, eq. 42, plus the
-optional terms; a diverged flight costs the divergence penalty ``config.penalty``) over
-the training batch and the laws. The genome is the log of the tuned gains; every
-individual flies the same gusts and plants (common random numbers).
+the scenario and ``[config]`` fields, the training and held-out reference paths
+(``paths``, ``heldout_paths``: built-in names or ``[waypoints.NAME]`` tables; default the
+config's one path), the training and held-out winds (mean speeds x gust seeds), optional
+``[objective]`` weights and ``[randomize]`` plant ranges, and the GA and refinement
+settings. Its objective J(gains) is the mean flight cost (ISE, eq. 42, plus the optional
+terms; a diverged flight costs the divergence penalty ``config.penalty``) over the
+training flights (paths x winds, path-major) and the laws. The genome is the log of the
+tuned gains; every individual flies the same gusts and plants (common random numbers).
 
 A run goes through phases ga -> refine -> heldout -> done: a genetic algorithm
 (``jaxquad._ga``), then Adam (optax) through the differentiable rollout, then held-out
-evaluation of the kept gains against the paper's. It checkpoints atomically, so
-``run_job(..., resume=True)`` after a kill gives bitwise the results of an uninterrupted
-run, and it locks its folder (``<out>/.lock``) while it runs.
+evaluation of the kept gains against the paper's on every held-out path. It checkpoints
+atomically, so ``run_job(..., resume=True)`` after a kill gives bitwise the results of an
+uninterrupted run, and it locks its folder (``<out>/.lock``) while it runs.
 
-Outputs in the job folder: best_gains.json, heldout.json, summary.json, history.csv,
-refine.csv, convergence.png (with matplotlib), timings.json (seconds, not committed) and
+Outputs in the job folder (``jaxquad tune`` writes ``runs/<job name>``, ignored by git,
+unless ``--out`` names another; the committed results are ``results/tuning/<job name>``):
+best_gains.json, heldout.json (per held-out path), summary.json, history.csv, refine.csv,
+convergence.png (with matplotlib), timings.json (seconds, not committed) and
 checkpoint.npz; :func:`report` formats the first three for a reader.
 
-Modules: ``_job`` (schema, :class:`Job`), ``_genome``, ``_objective``, ``_checkpoint``,
-``_lock``, ``_log``, ``_run`` (phases), ``_finish`` (held-out, files, plot), ``_report``.
+Modules: ``_job`` (schema, :class:`Job`), ``_values`` (its value checks), ``_job_paths``
+(its reference paths), ``_genome``, ``_objective``, ``_checkpoint``, ``_lock``, ``_log``,
+``_run`` (phases), ``_finish`` (held-out, files, plot), ``_report``.
 """
 
 from jaxquad.tuning._checkpoint import RefineState

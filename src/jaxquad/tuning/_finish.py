@@ -1,11 +1,11 @@
 """The finish phase: choose the gains, evaluate them on held-out winds, write the outputs.
 
 The GA's best is kept unless the refinement found a lower objective. Held-out evaluation
-flies the tuned and the paper's gains on the nominal plant over the held-out gust seeds
-(``jaxquad._summary.evaluate_table``). Outputs in the job folder:
+flies the tuned and the paper's gains on the nominal plant over the held-out gust seeds,
+on each held-out path (``jaxquad._summary.evaluate_table``). Outputs in the job folder:
 
     best_gains.json   the tuned gains (all six, a gains file for ``--gains``)
-    heldout.json      per law and mean wind speed: tuned vs paper gains
+    heldout.json      per held-out path, law and mean wind speed: tuned vs paper gains
     summary.json      objectives (GA, refined, kept, the paper's gains), settings
     history.csv       one row per GA generation; refine.csv one per Adam step
     timings.json      seconds per generation / step and of the run (not committed)
@@ -27,7 +27,12 @@ import jaxquad as jq
 from jaxquad._io import finite_or_none, machine_info, write_csv, write_json
 from jaxquad._summary import evaluate_table
 from jaxquad.tuning._genome import genome_to_gains
-from jaxquad.tuning._objective import objective_settings, paper_objective, replicated
+from jaxquad.tuning._objective import (
+    n_train_winds,
+    objective_settings,
+    paper_objective,
+    replicated,
+)
 
 HISTORY_COLUMNS = ("generation", "best", "median", "worst_finite", "frac_diverged", "best_so_far")
 REFINE_COLUMNS = ("step", "objective", "grad_norm")
@@ -52,23 +57,34 @@ def _choose(ctx, meta, state):
 
 
 def heldout_tables(job, tuned: jq.Gains, dtype) -> dict:
-    """Summary rows of the tuned and the paper's gains on the held-out winds."""
+    """heldout.json: the summary rows of the tuned and the paper's gains on the held-out
+    winds, per held-out path (``paths``: {name: {"trained", "tuned", "paper"}}, in the
+    job's order), with the training and held-out path names and the shared settings."""
     paper = jq.Gains.paper(dtype)
 
-    def table(gains):
+    def table(gains, config):
         return evaluate_table(
-            gains, job.config, job.laws, job.mean_speeds, job.heldout_seeds, job.turbulence,
+            gains, config, job.laws, job.mean_speeds, job.heldout_seeds, job.turbulence,
             job.direction,
         )  # fmt: skip
 
+    per_path = {}
+    for name in job.heldout_paths:
+        config = job.path_config(name)
+        per_path[name] = {
+            "trained": name in job.paths,
+            "tuned": table(tuned, config),
+            "paper": table(paper, config),
+        }
     return {
+        "train_paths": list(job.paths),
+        "heldout_paths": list(job.heldout_paths),
         "mean_speeds": list(job.mean_speeds),
         "seeds": list(job.heldout_seeds),
         "turbulence": job.turbulence,
         "tuned_gains": tuned.to_dict(),
         "paper_gains": paper.to_dict(),
-        "tuned": table(tuned),
-        "paper": table(paper),
+        "paths": per_path,
     }
 
 
@@ -87,7 +103,7 @@ def _summary(ctx, j_ga, refined, keep) -> dict:
         "generations": job.generations,
         "population": job.ga.pop_size,
         "refine_steps": job.refine_steps,
-        "train_winds": len(job.mean_speeds) * len(job.train_seeds),
+        "train_winds": n_train_winds(job),
         **objective_settings(job),
         "dtype": str(np.dtype(ctx.dtype)),
     }
@@ -115,6 +131,8 @@ def objective_label(job) -> str:
         terms += " + pitch term"
     randomised = job.mass_scale_range is not None or job.drag_scale_range is not None
     where = "training flights (randomised plants)" if randomised else "training winds"
+    if len(job.paths) > 1:
+        where += f" on {len(job.paths)} paths"
     if terms == "ISE":
         return f"J = mean ISE over {where} [m^2]"
     return f"J = mean {terms}\nover {where}"

@@ -4,6 +4,11 @@ Each section has one small parser that checks its keys and returns the ``Job`` f
 defines; every error is a :class:`JobError` naming the key and what it accepts. Jobs come
 from a file path or, by name, from the bundled jobs (the package data ``jaxquad.jobs``,
 which is the repository's ``tuning/`` folder).
+
+The value checks and :class:`JobError` are in ``_values``; the reference paths
+(``paths``, ``heldout_paths``, ``[waypoints.NAME]``) in ``_job_paths``: a job without them
+flies the one path ``config.path`` as it always did, and :meth:`Job.path_config` gives the
+config of any of its paths.
 """
 
 from __future__ import annotations
@@ -18,17 +23,12 @@ from importlib import resources
 import jaxquad as jq
 from jaxquad._config import FIELDS as CONFIG_FIELDS
 from jaxquad._ga import GAParams
-from jaxquad._io import parse_seeds
 from jaxquad.tuning._genome import LAW_GAINS
+from jaxquad.tuning._job_paths import WAYPOINT_KEYS, paths_section, waypoint
+from jaxquad.tuning._values import JobError, _num, _pair, _reject_unknown, _seeds, _table
 
 DEFAULT_BOUNDS = (0.1, 100.0)  # per tuned gain, docs/model.md §9
 SCENARIOS = ("paper", "flight")
-SEED_FORMS = "list of integers or a range like '0-15'"
-
-
-class JobError(ValueError):
-    """A bad job (file, key or value), a damaged checkpoint or a busy folder: the message
-    names the key or file and what is accepted."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +47,9 @@ class Job:
     heldout_seeds: tuple
     turbulence: float
     direction: float
+    paths: tuple  # training path names, flown in this order (path-major batches)
+    heldout_paths: tuple  # held-out path names
+    waypoints: tuple  # (name, times, points) of each [waypoints.NAME], float tuples
     lower: tuple
     upper: tuple
     ga: GAParams
@@ -63,79 +66,30 @@ class Job:
     mass_scale_range: tuple | None = None
     drag_scale_range: tuple | None = None
 
+    def path_config(self, name: str) -> jq.Config:
+        """The job's config flying the path ``name`` (a built-in or one of its waypoint
+        paths): the config itself for its own ``config.path`` (path_params included),
+        else the config with that path and no path_params."""
+        if isinstance(self.config.path, str) and name == self.config.path:
+            return self.config
+        for wp_name, times, points in self.waypoints:
+            if wp_name == name:
+                return self.config.replace(path=waypoint(times, points), path_params=())
+        return self.config.replace(path=name, path_params=())
+
 
 SECTIONS = {
     "": {
         "name", "laws", "tune", "seed", "x64", "config", "wind", "bounds", "ga", "refine",
-        "gains", "scenario", "objective", "randomize",
+        "gains", "scenario", "objective", "randomize", "paths", "heldout_paths", "waypoints",
     },
     "wind": {"mean_speeds", "train_seeds", "heldout_seeds", "turbulence", "direction"},
     "ga": {"population", "generations", "checkpoint_every", *GAParams._fields} - {"pop_size"},
     "refine": {"steps", "learning_rate", "clip_norm"},
     "objective": {"effort", "pitch_limit", "pitch_weight"},
     "randomize": {"mass_scale", "drag_scale"},
+    "waypoints": set(WAYPOINT_KEYS),  # the keys of each [waypoints.NAME]
 }  # fmt: skip
-
-
-# --------------------------------------------------------------------------- values
-
-
-def _num(key, v, lo=None, hi=None, integer=False, open_lo=False):
-    """``v`` if it is a (finite, or integer) number in the range; else a JobError."""
-    ok_type = isinstance(v, int) if integer else isinstance(v, int | float)
-    if isinstance(v, bool) or not ok_type or (not integer and not math.isfinite(v)):
-        raise JobError(
-            f"{key}: expected {'an integer' if integer else 'a finite number'}, got {v!r}"
-        )
-    if lo is not None and (v <= lo if open_lo else v < lo):
-        raise JobError(f"{key}: must be {'>' if open_lo else '>='} {lo}, got {v!r}")
-    if hi is not None and v > hi:
-        raise JobError(f"{key}: must be <= {hi}, got {v!r}")
-    return v
-
-
-def _seed_text(key, text: str) -> tuple:
-    """'0-15' or '0,3,7' (ranges inclusive, ascending) -> non-negative ints."""
-    try:
-        return tuple(parse_seeds(text))
-    except ValueError as e:
-        raise JobError(f"{key}: {e}") from None
-
-
-def _seeds(key, v) -> tuple:
-    if isinstance(v, str):
-        return _seed_text(key, v)
-    if not isinstance(v, list) or not v:
-        raise JobError(f"{key}: expected a non-empty {SEED_FORMS}")
-    return tuple(_num(f"{key}[]", s, lo=0, integer=True) for s in v)
-
-
-def _pair(key, v, strict):
-    """A [low, high] list of positive numbers with low < high (``strict``) or <= high."""
-    need = "0 < low < high" if strict else "0 < low <= high"
-    if not isinstance(v, list) or len(v) != 2:
-        raise JobError(f"{key}: expected [low, high] with {need}, got {v!r}")
-    lo = float(_num(f"{key}[0]", v[0], lo=0, open_lo=True))
-    hi = float(_num(f"{key}[1]", v[1], lo=0, open_lo=True))
-    if not (lo < hi if strict else lo <= hi):
-        raise JobError(f"{key}: need {need}, got [{lo}, {hi}]")
-    return lo, hi
-
-
-def _table(raw, key, what) -> dict:
-    """raw[key] (default empty) if it is a TOML table; else a JobError naming the key."""
-    value = raw.get(key, {})
-    if not isinstance(value, dict):
-        raise JobError(f"{key}: expected {what}")
-    return value
-
-
-def _reject_unknown(section, table, accepted, problem="unknown key; accepted") -> None:
-    """A JobError naming the first key of ``table`` not in ``accepted`` (listed)."""
-    for k in table:
-        if k not in accepted:
-            where = f"{section}.{k}" if section else k
-            raise JobError(f"{where}: {problem}: {', '.join(accepted)}")
 
 
 def _check_keys(section, table) -> None:
@@ -287,6 +241,7 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
         _check_keys(s, raw.get(s, {}))
     kw = _identity(raw, default_name)
     kw.update(_config_section(raw, kw["scenario"]))
+    kw.update(paths_section(raw, kw["config"]))
     kw.update(_objective_section(raw))
     kw.update(_randomize_section(raw))
     kw.update(_gains_section(raw))

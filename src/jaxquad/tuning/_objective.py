@@ -1,12 +1,14 @@
 """The tuning objective (paper section V, docs/model.md §19).
 
-J(gains) is the mean, over a training batch of winds (mean speeds x gust seeds, §3) and over
-the job's laws, of the flight cost: the ISE (eq. 42, §8), plus ``effort`` x the flight's
-control effort and ``pitch_weight`` x max(0, peak_pitch - pitch_limit)^2. A diverged flight
-costs the divergence penalty ``config.penalty`` alone (§8). With a ``[randomize]`` section
-each training flight flies its own plant, mass and drag scaled by factors drawn once from
-the job's seed (§15). Every individual flies the same gusts and plants (common random
-numbers).
+J(gains) is the mean, over the training flights (every training path x mean speed x gust
+seed, §3-4) and over the job's laws, of the flight cost: the ISE (eq. 42, §8), plus
+``effort`` x the flight's control effort and ``pitch_weight`` x max(0, peak_pitch -
+pitch_limit)^2. A diverged flight costs the divergence penalty ``config.penalty`` alone
+(§8). With a ``[randomize]`` section each training flight flies its own plant, mass and
+drag scaled by factors drawn once from the job's seed (§15): n_paths x n_winds draws in one
+call, path-major (path i flies draws [i n_winds, (i + 1) n_winds)). Every individual flies
+the same gusts and plants (common random numbers). With one path (no ``paths`` key) all of
+this is the single-path objective it always was, bit for bit.
 """
 
 from __future__ import annotations
@@ -60,21 +62,40 @@ def flight_cost(costs: jq.Costs, job: Job):
     return jnp.where(costs.diverged, costs.ise, costs.ise + extra)
 
 
+def n_train_winds(job: Job) -> int:
+    """Winds of the training batch (mean speeds x gust seeds), flown on every path."""
+    return len(job.mean_speeds) * len(job.train_seeds)
+
+
+def training_runs(job: Job, n_winds: int, dtype=None) -> list:
+    """[(config, plant or None)] of the training flights, one per training path and law,
+    path-major: the job's config on the path with the law, and for a randomised job the
+    path's slice of the plant draws (one plant per wind)."""
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    draws = plant_draws(job, len(job.paths) * n_winds, dtype)
+    runs = []
+    for i, name in enumerate(job.paths):
+        phys = None
+        if draws is not None:  # one plant per flight (scaled_physical broadcasts every leaf)
+            part = [d[i * n_winds : (i + 1) * n_winds] for d in draws]
+            phys = jq.scaled_physical(job.config.physical(dtype), *part)
+        config = job.path_config(name)
+        runs += [(config.replace(law=law), phys) for law in job.laws]
+    return runs
+
+
 def make_objective(job: Job, seeds=None):
     """J(genome) for a (D,) genome and the population version (P, D) -> ((P,), diverged
-    fraction), both jit-compiled. Common random numbers: one wind batch and, for a
-    randomised job, one plant per flight (:func:`plant_draws`)."""
+    fraction), both jit-compiled. Common random numbers: one wind batch, flown on every
+    training path, and, for a randomised job, one plant per flight (:func:`plant_draws`,
+    :func:`training_runs`). Every (path, law) flies as many flights, so the mean of their
+    means is the mean over all flights."""
     seeds = job.train_seeds if seeds is None else seeds
     winds = jq.wind_batch(job.mean_speeds, seeds, job.direction, job.turbulence)
-    configs = [job.config.replace(law=law) for law in job.laws]
-    dtype = jnp.result_type(float)
-    draws = plant_draws(job, int(winds.speed.shape[0]), dtype)
-    phys = None
-    if draws is not None:  # one plant per flight (scaled_physical broadcasts every leaf)
-        phys = jq.scaled_physical(job.config.physical(dtype), *draws)
+    runs = training_runs(job, int(winds.speed.shape[0]), jnp.result_type(float))
 
     def costs(gains):
-        return [jq.evaluate(gains, c, winds, phys) for c in configs]
+        return [jq.evaluate(gains, c, winds, phys) for c, phys in runs]
 
     def population(genomes):
         gains = genome_to_gains(genomes, job.tune, job.base_gains)
@@ -85,7 +106,7 @@ def make_objective(job: Job, seeds=None):
 
     def single(genome):
         gains = genome_to_gains(genome, job.tune, job.base_gains)
-        return sum(flight_cost(c, job).mean() for c in costs(gains)) / len(configs)
+        return sum(flight_cost(c, job).mean() for c in costs(gains)) / len(runs)
 
     return jax.jit(single), jax.jit(population)
 
@@ -129,10 +150,19 @@ def paper_objective(job: Job, single, population) -> dict:
 
 
 def objective_settings(job: Job) -> dict:
-    """The job's objective and plant randomisation, JSON-able (for summary.json)."""
-    draws = plant_draws(job, len(job.mean_speeds) * len(job.train_seeds))
+    """The job's paths, objective and plant randomisation, JSON-able (for summary.json).
+    ``train_flights``: flights per law (training paths x winds), one plant draw each."""
+    n_flights = len(job.paths) * n_train_winds(job)
+    draws = plant_draws(job, n_flights)
     return {
         "scenario": job.scenario,
+        "train_paths": list(job.paths),
+        "heldout_paths": list(job.heldout_paths),
+        "waypoints": {
+            name: {"times": list(times), "points": [list(p) for p in points]}
+            for name, times, points in job.waypoints
+        },
+        "train_flights": n_flights,
         "objective": {
             "effort": job.effort_weight,
             "pitch_limit": job.pitch_limit,

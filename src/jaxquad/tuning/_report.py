@@ -1,6 +1,8 @@
 """The report ``jaxquad tune`` prints at the end, read back from the job folder's files:
 the tuned gains (file names beside the paper's symbols, docs/model.md §9), the objective,
-and the held-out table of tuned vs paper gains per law and mean wind speed."""
+and the held-out tables of tuned vs paper gains per law and mean wind speed, one block per
+held-out path, each marked as a training path or a held-out one. A heldout.json written
+before jobs had several paths (its rows at the top level) reads as one block."""
 
 from __future__ import annotations
 
@@ -43,8 +45,10 @@ def _gains_lines(gains, paper, tuned_fields) -> list[str]:
 
 
 def _objective_line(s) -> str:
+    paths = s.get("train_paths") or []
+    where = "training winds" + (f" on paths {', '.join(paths)}" if len(paths) > 1 else "")
     line = (
-        f"objective J (training winds): GA {s['objective_ga']:.6g}, refined "
+        f"objective J ({where}): GA {s['objective_ga']:.6g}, refined "
         f"{s['objective_refined']:.6g}, kept {s['kept']}"
     )
     if s.get("objective_paper") is not None:
@@ -59,21 +63,46 @@ def _cell(row) -> tuple[str, str]:
     return mean, f"{row['n_diverged']}/{row['n_seeds']}"
 
 
+def _path_blocks(heldout) -> list[tuple[str | None, dict]]:
+    """[(path name or None, {"trained", "tuned", "paper"})] of heldout.json, in its order;
+    the old single-path layout (rows at the top level) as one unnamed block."""
+    if "paths" not in heldout:
+        return [(None, heldout)]
+    return list(heldout["paths"].items())
+
+
+def _table_lines(tuned_rows, paper_rows) -> list[str]:
+    lines = [
+        f"  {'law':>3} {'W [m/s]':>8} {'tuned ISE':>11} {'diverged':>9} {'paper ISE':>11} "
+        f"{'diverged':>9}",
+    ]
+    for tuned, paper in zip(tuned_rows, paper_rows, strict=True):
+        (t_mean, t_div), (p_mean, p_div) = _cell(tuned), _cell(paper)
+        lines.append(
+            f"  {tuned['law']:>3} {tuned['wind_speed']:>8g} {t_mean:>11} {t_div:>9} "
+            f"{p_mean:>11} {p_div:>9}"
+        )
+    return lines
+
+
 def _heldout_lines(heldout) -> list[str]:
     seeds = heldout["seeds"]
     lines = [
         f"held-out winds (heldout.json; gust seeds {_seed_ranges(seeds)}, turbulence "
         f"{heldout['turbulence']:g}): mean ISE [m^2] over the flights that flew, diverged "
         "of seeds",
-        f"  {'law':>3} {'W [m/s]':>8} {'tuned ISE':>11} {'diverged':>9} {'paper ISE':>11} "
-        f"{'diverged':>9}",
     ]
-    for tuned, paper in zip(heldout["tuned"], heldout["paper"], strict=True):
-        (t_mean, t_div), (p_mean, p_div) = _cell(tuned), _cell(paper)
+    if "paths" in heldout:
+        held = [n for n in heldout["heldout_paths"] if n not in heldout["train_paths"]]
         lines.append(
-            f"  {tuned['law']:>3} {tuned['wind_speed']:>8g} {t_mean:>11} {t_div:>9} "
-            f"{p_mean:>11} {p_div:>9}"
+            f"trained on paths: {', '.join(heldout['train_paths'])}; held-out paths (not "
+            f"trained on): {', '.join(held) if held else 'none'}"
         )
+    for name, block in _path_blocks(heldout):
+        if name is not None:
+            what = "trained on" if block["trained"] else "held out, not trained on"
+            lines.append(f"path {name} ({what}):")
+        lines += _table_lines(block["tuned"], block["paper"])
     return lines
 
 
