@@ -59,7 +59,7 @@ def test_evaluate_json_rows():
     assert [(r["law"], r["wind_speed"]) for r in rows] == [(1, 0.0), (1, 5.0), (2, 0.0), (2, 5.0)]
     assert set(rows[0]) == {
         "law", "wind_speed", "ise_mean", "ise_std", "n_seeds", "n_diverged", "peak_pitch_max",
-        "saturation_mean", "effort_mean",
+        "peak_roll_max", "saturation_mean", "effort_mean",
     }  # fmt: skip
     c = jq.evaluate(
         jq.Gains.paper(), jq.Config(duration=1.0, dt=0.01), jq.wind_batch([5.0], [0, 1, 2])

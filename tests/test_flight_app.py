@@ -49,7 +49,8 @@ def _job(tmp_path, text, name="job.toml"):
     [
         (
             "[objective]\nspeed = 1.0\n",
-            r"^objective\.speed: unknown key; accepted: effort, pitch_limit, pitch_weight$",
+            r"^objective\.speed: unknown key; accepted: effort, pitch_limit, pitch_weight, "
+            r"roll_limit, roll_weight$",
         ),
         (
             "[randomize]\ngravity = [0.9, 1.1]\n",
@@ -63,6 +64,8 @@ def _job(tmp_path, text, name="job.toml"):
         ("[objective]\npitch_limit = -0.5\n", r"^objective\.pitch_limit: must be > 0"),
         ("[objective]\neffort = 'some'\n", r"^objective\.effort: expected a finite number"),
         ("[objective]\npitch_weight = true\n", r"^objective\.pitch_weight: expected a finite"),
+        ("[objective]\nroll_weight = -1\n", r"^objective\.roll_weight: must be >= 0"),
+        ("[objective]\nroll_limit = 0\n", r"^objective\.roll_limit: must be > 0"),
         (
             "[randomize]\nmass_scale = [1.2, 0.8]\n",
             r"^randomize\.mass_scale: need 0 < low <= high, got \[1\.2, 0\.8\]",
@@ -109,7 +112,10 @@ def test_flight_job_parses_scenario_objective_and_ranges(tmp_path):
     assert job.mass_scale_range == (0.9, 1.1) and job.drag_scale_range == (1.0, 1.0)
     s = tuning.objective_settings(job)
     assert s["scenario"] == "flight"
-    assert s["objective"] == {"effort": 0.5, "pitch_limit": 0.4, "pitch_weight": 7.0}
+    assert s["objective"] == {
+        "effort": 0.5, "pitch_limit": 0.4, "pitch_weight": 7.0, "roll_limit": 0.6,
+        "roll_weight": 0.0,
+    }  # fmt: skip
     assert s["randomize"]["mass_scale"] == [0.9, 1.1] and s["randomize"]["seed"] == 3
     assert len(s["randomize"]["train_mass_scale"]) == 4
     json.dumps(s)  # JSON-able for summary.json
@@ -159,6 +165,10 @@ def test_flight_cost_terms_and_diverged_penalty_alone(tmp_path):
     plain = _job(tmp_path, TINY)
     c = _costs()
     assert tuning.flight_cost(c, plain) is c.ise  # weights 0: the paper's objective itself
+    rolled = _job(tmp_path, TINY + "[objective]\nroll_limit = 0.5\nroll_weight = 100\n")
+    got = tuning.flight_cost(_costs(peak_roll=jnp.asarray([0.7, 0.2, 1.4])), rolled)
+    # flight 0 over the roll limit by 0.2, flight 1 under it, flight 2 diverged
+    np.testing.assert_allclose(np.asarray(got), [1.0 + 100 * 0.2**2, 2.0, 1e3], rtol=1e-14)
 
 
 @pytest.mark.slow
@@ -332,9 +342,10 @@ def test_summary_rows_skip_diverged_flights():
         peak_pitch=jnp.asarray([0.2, 0.4, 1.3, 1.4]),
         saturation=jnp.asarray([0.1, 0.3, 0.9, 0.9]),
         effort=jnp.asarray([1.0, 2.0, 50.0, 60.0]),
+        peak_roll=jnp.asarray([0.3, 0.1, 1.2, 1.3]),
     )
     a, b = summarize(c, 2, [0.0, 10.0], 2)
-    assert a["peak_pitch_max"] == pytest.approx(0.4)
+    assert a["peak_pitch_max"] == pytest.approx(0.4) and a["peak_roll_max"] == pytest.approx(0.3)
     assert a["saturation_mean"] == pytest.approx(0.2) and a["effort_mean"] == pytest.approx(1.5)
     assert b["ise_mean"] is None and b["n_diverged"] == 2
     assert b["peak_pitch_max"] is None and b["saturation_mean"] is None

@@ -335,6 +335,7 @@ def test_flight_preset_fields():
     with pytest.raises(ValueError, match="config.delay"):
         jq.Config.flight(control="continuous", delay=0.02)
     assert cfg.law2_start == "bumpless" and cfg.path == "helix" and cfg.dt == 0.005
+    preset = {**jq._config.FLIGHT_PRESET, **jq._config.FLIGHT_RIGID_BODY}
     for k, v in itertools.islice(jq.Config().__dict__.items(), 0, None):
-        if k not in jq._config.FLIGHT_PRESET and k != "delay":
+        if k not in preset and k != "delay":
             assert getattr(cfg, k) == v, k

@@ -20,7 +20,7 @@ import jaxquad as jq
 from jaxquad import reproduce
 from jaxquad.cli import build_parser
 from jaxquad.cli._common import UsageError
-from jaxquad.reproduce import _claims, _run, _tables, _tuned
+from jaxquad.reproduce import _claims, _rigid_figures, _run, _tables, _tuned
 from jaxquad.reproduce import _flight as flight
 from jaxquad.reproduce._flight_tables import flight_markdown
 from jaxquad.reproduce._rows import rows_of
@@ -78,6 +78,14 @@ def test_every_output_exists_and_parses(quick):
         isinstance(c["reproduced"], bool) for c in meta["claims"]
     )
     assert meta["figures"]["ga_convergence.png"].count(f"{jq.Config().penalty:g} m^2") == 1
+    # the rigid-body figures: roll held at zero beside the side-slip loop, and one flight
+    # of Config.flight() with the flight-tuned gains (given here, so it is drawn)
+    assert "rigid_body_flight.png" in meta["figures"] and meta["figures_skipped"] == {}
+    cap = meta["figures"]["rigid_body_flight.png"]
+    assert "Config.flight()" in cap and "flight-tuned" in cap and "law 2" in cap
+    assert "mean wind 10 m/s" in cap and "Peak roll" in cap
+    rb = meta["figures"]["rigid_body.png"]
+    assert "variant rigid-body)" in rb and "variant rigid-body-lateral" in rb
     assert not list(out.glob(".*.tmp-*")), "atomic writes leave no temporary files"
 
 
@@ -90,12 +98,15 @@ def test_rows_have_the_required_keys(quick):
         for k in reproduce.ROW_KEYS:
             assert k in r, k
         assert r["quick"] is True
-        sets = flight.TABLE_GAIN_SETS if r["variant"] == flight.VARIANT else reproduce.GAIN_SETS
+        in_flight = r["variant"] in flight.PLANTS
+        sets = flight.TABLE_GAIN_SETS if in_flight else reproduce.GAIN_SETS
         assert r["gains"] in sets
         assert r["paper_ise"] == reproduce.PAPER_TABLE2[r["law"]][r["wind_speed"]]
     assert {r["variant"] for r in all_rows} == {
-        "default", *reproduce.QUICK_VARIANTS, flight.VARIANT, flight.ROBUST_VARIANT,
+        "default", *reproduce.QUICK_VARIANTS, flight.VARIANT, flight.NONHOLONOMIC_VARIANT,
+        flight.ROBUST_VARIANT,
     }  # fmt: skip
+    assert "rigid-body-lateral" in reproduce.QUICK_VARIANTS
     assert {r["turbulence"] for r in rows} == {0.2, 0.0}
     assert {r["n_seeds"] for r in rows if r["turbulence"] == 0.2} == {len(reproduce.SEEDS_QUICK)}
     assert {r["n_seeds"] for r in rows if r["turbulence"] == 0.0} == {1}
@@ -115,6 +126,12 @@ def _strong(values):
         ("default", {}, 2, "tuned"),
         ("default", {}, 2, "paper"),
         ("rigid-body", {"plant": "rigid-body"}, 1, "tuned"),
+        (
+            "rigid-body-lateral",
+            {"plant": "rigid-body", "lateral": "ground", "bank_limit": 0.8},
+            1,
+            "paper",
+        ),
         ("air-relative", {"wind_coupling": "air-relative"}, 1, "paper"),
     ],
 )
@@ -152,20 +169,22 @@ def test_table_equals_direct_evaluate(quick, variant, config_kw, law, gains):
                 np.testing.assert_allclose(row["ise_std"], ok.std(), rtol=1e-9, atol=1e-15)
 
 
-def _flight_row(rows, gains, law, w, turb):
+def _flight_row(rows, gains, law, w, turb, variant=flight.VARIANT):
     (row,) = [
         r
         for r in rows
         if (r["variant"], r["gains"], r["law"], r["wind_speed"], r["turbulence"])
-        == (flight.VARIANT, gains, law, w, turb)
+        == (variant, gains, law, w, turb)
     ]
     return row
 
 
 @pytest.mark.slow
-def test_flight_rows_exist_and_equal_direct_evaluate(quick):
+@pytest.mark.parametrize("variant", [flight.VARIANT, flight.NONHOLONOMIC_VARIANT])
+def test_flight_rows_exist_and_equal_direct_evaluate(quick, variant):
     _, rows, meta = quick
-    fl = [r for r in rows if r["variant"] == flight.VARIANT]
+    plant = flight.PLANTS[variant]
+    fl = [r for r in rows if r["variant"] == variant]
     keys = [(r["gains"], r["law"], r["wind_speed"], r["turbulence"]) for r in fl]
     assert sorted(keys) == sorted(
         (g, law, w, t)
@@ -174,33 +193,64 @@ def test_flight_rows_exist_and_equal_direct_evaluate(quick):
         for w in reproduce.SPEEDS
         for t in (0.2, 0.0)
     )
-    preset = jq.Config.flight()
+    # the rigid body is the preset itself; the nonholonomic rows are its idealisation
+    preset = jq.Config.flight() if plant == "rigid-body" else jq.Config.flight(plant=plant)
+    assert preset.plant == plant
     for r in fl:
-        for k in ("start", "actuators", "control", "delay", "altitude_ki", "wind_coupling"):
+        for k in (
+            "plant", "lateral", "bank_limit", "lateral_gain", "lateral_rate", "kp_phi",
+            "kd_phi", "start", "actuators", "control", "delay", "altitude_ki", "wind_coupling",
+        ):  # fmt: skip
             assert r[k] == getattr(preset, k), k
         assert r["duration"] == flight.QUICK_DURATION and r["quick"] is True
-        for k in ("peak_pitch_max", "saturation_mean", "effort_mean"):
+        for k in ("peak_pitch_max", "peak_roll_max", "saturation_mean", "effort_mean"):
             assert (r[k] is None) == (r["ise_mean"] is None), k
         if r["ise_mean"] is not None:
             assert 0 <= r["peak_pitch_max"] < preset.max_tilt and 0 <= r["saturation_mean"] <= 1
     assert meta["flight"]["table_gain_sets"] == list(flight.TABLE_GAIN_SETS)
     assert meta["flight"]["flight_tuned"]["gains"] == FLIGHT_TUNED
-    # one row against a direct evaluate under Config.flight() (same seeds and duration)
+    assert meta["flight"]["plants"] == flight.PLANTS
+    # one row against a direct evaluate on this plant (same seeds and duration)
     seeds = list(reproduce.SEEDS_QUICK)
-    cfg = jq.Config.flight(law=2, duration=flight.QUICK_DURATION)
+    cfg = jq.Config.flight(law=2, duration=flight.QUICK_DURATION, plant=plant)
     winds = jq.wind_batch([5.0], seeds, direction=math.pi / 2, turbulence=0.2)
     c = jq.evaluate(_strong(jq.Gains.from_dict(FLIGHT_TUNED)), cfg, winds)
     div = np.asarray(c.diverged)
-    row = _flight_row(rows, "flight-tuned", 2, 5.0, 0.2)
+    row = _flight_row(rows, "flight-tuned", 2, 5.0, 0.2, variant)
     assert row["n_seeds"] == len(seeds) and row["n_diverged"] == int(div.sum())
     assert not div.all(), "the compared row must have flights that flew"
     np.testing.assert_allclose(row["ise_mean"], np.asarray(c.ise)[~div].mean(), rtol=1e-9)
-    np.testing.assert_allclose(
-        row["peak_pitch_max"], np.asarray(c.peak_pitch)[~div].max(), rtol=1e-9
-    )
+    for k, v in (("peak_pitch_max", c.peak_pitch), ("peak_roll_max", c.peak_roll)):
+        np.testing.assert_allclose(row[k], np.asarray(v)[~div].max(), rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(
         row["saturation_mean"], np.asarray(c.saturation)[~div].mean(), rtol=1e-9, atol=1e-15
     )
+
+
+@pytest.mark.slow
+def test_flight_section_flies_both_plants_and_reports_peak_roll(quick):
+    """The rigid body banks (peak roll > 0, within the bank limit plus the roll loop's
+    overshoot and the tilt bound); the nonholonomic plant has no roll (peak roll 0)."""
+    out, rows, meta = quick
+    preset = jq.Config.flight()
+    flew = {v: [r for r in rows if r["variant"] == v and r["ise_mean"] is not None]
+            for v in flight.PLANTS}  # fmt: skip
+    assert all(flew.values()), "each plant has rows that flew"
+    assert all(r["peak_roll_max"] == 0.0 for r in flew[flight.NONHOLONOMIC_VARIANT])
+    rigid = flew[flight.VARIANT]
+    assert all(0 < r["peak_roll_max"] < preset.max_tilt for r in rigid)
+    # in wind the rigid body banks: at W = 10 m/s every row that flew rolls by > 0.05 rad
+    assert all(r["peak_roll_max"] > 0.05 for r in rigid if r["wind_speed"] == 10.0)
+    assert {(t["variant"], t["law"]) for t in meta["flight"]["timings"]} == {
+        (v, law) for v in flight.PLANTS for law in (1, 2)
+    }
+    md = (out / "table2.md").read_text()
+    section = md[md.index("## flight:") :]
+    assert "rigid body + side-slip loop: ISE" in section and "nonholonomic: ISE" in section
+    assert 'Config.flight(plant="nonholonomic")' in section
+    assert section.count("| ISE rigid / nonholonomic |") == len(flight.TABLE_GAIN_SETS)
+    assert "| paper | 1 | nonholonomic |" in section
+    assert "| paper | 1 | rigid body + side-slip loop |" in section
 
 
 @pytest.mark.slow
@@ -214,6 +264,7 @@ def test_flight_robustness_rows(quick):
     grid = [0.0, 0.005]  # --quick walks the 5 ms grid up to 5 ms
     assert flight.QUICK_MAX_DELAY == grid[-1]
     for r in rb:
+        assert (r["plant"], r["lateral"]) == ("rigid-body", "air")  # Config.flight()
         assert r["wind_speeds"] == list(groups[r["wind_group"]])
         assert r["n_flights"] == len(reproduce.SEEDS_QUICK) * len(r["wind_speeds"])
         assert r["delay_grid_max"] == grid[-1]
@@ -229,6 +280,9 @@ def test_flight_robustness_rows(quick):
             (0.8, 0.6), (0.8, 1.6), (1.2, 0.6), (1.2, 1.6),
         ]  # fmt: skip
         assert r["nominal"]["mass_scale"] == r["nominal"]["drag_scale"] == 1.0
+        for c in (r["nominal"], *r["corners"]):  # the rigid body rolls: peak roll > 0
+            assert (c["peak_roll_max"] is None) == (c["ise_mean"] is None)
+            assert c["ise_mean"] is None or c["peak_roll_max"] > 0
     # the nominal plant is the flight table's flight: its pooled ISE mean over the group
     for g in ("paper", "flight-tuned"):
         for law in (1, 2):
@@ -243,7 +297,8 @@ def test_flight_robustness_rows(quick):
                 pooled = sum(m * k for m, k in flew) / sum(k for _, k in flew)
                 np.testing.assert_allclose(r["nominal"]["ise_mean"], pooled, rtol=1e-9)
     md = (out / "table2.md").read_text()
-    assert "## flight:" in md and "### robustness" in md and "(c) flight-tuned gains" in md
+    assert "## flight:" in md and "### robustness of the rigid body" in md
+    assert "(c) flight-tuned gains" in md and "peak pitch, peak roll" in md
     assert "--quick walks the grid only up to 5 ms" in md
 
 
@@ -252,7 +307,7 @@ def test_flight_markdown_says_when_flight_tuned_gains_are_missing(quick, tmp_pat
     values, note = _tuned.flight_tuned(str(tmp_path))
     assert values is None and "not found" in note and "skipped" in note
     _, rows, meta = quick
-    fl = [r for r in rows if r["variant"] == flight.VARIANT and r["gains"] != "flight-tuned"]
+    fl = [r for r in rows if r["variant"] in flight.PLANTS and r["gains"] != "flight-tuned"]
     rb = [r for r in rows if r["variant"] == flight.ROBUST_VARIANT]
     rb = [r for r in rb if r["gains"] != "flight-tuned"]
     fmeta = dict(
@@ -295,6 +350,14 @@ def test_every_claim_on_the_quick_rows_is_an_entry_or_not_applicable(quick):
     assert [e for e in entries if e is not None] == meta["claims"]
     # --quick flies no line-headwind: its three per-case claims x 2 gain sets are left out
     assert sum(e is None for e in entries) == 6
+    # the quick run flies both rigid-body variants: the side-slip claim is evaluated, and
+    # holds (law 1, paper's gains: the loop flies within 1.2x the nonholonomic ISE)
+    (lateral,) = [c for c in meta["claims"] if "side-slip loop" in c["claim"]]
+    assert lateral == _claims.rigid_body_flies_with_side_slip_loop(
+        _claims.Facts(rows, meta["steady_state_error"])
+    )
+    assert lateral["reproduced"] is True, lateral["evidence"]
+    assert "roll held at zero, diverged: W=0: 2/2" in lateral["evidence"]
 
 
 def test_rows_average_only_the_flights_that_flew():
@@ -307,8 +370,9 @@ def test_rows_average_only_the_flights_that_flew():
     ise[2] = 0.04
     zero = jnp.zeros_like(jnp.asarray(ise))
     costs = jq.Costs(
-        jnp.asarray(ise), jnp.asarray(ise), jnp.asarray(ise), jnp.asarray(div), zero, zero, zero
-    )
+        jnp.asarray(ise), jnp.asarray(ise), jnp.asarray(ise), jnp.asarray(div), zero, zero, zero,
+        zero,
+    )  # fmt: skip
     var = reproduce.VARIANTS[0]
     cfg = var.config(1, None)
     rows = rows_of(costs, var, "paper", 1, seeds, cfg, False, "float64")
@@ -352,6 +416,52 @@ def test_claims_are_checked_one_function_each():
     rows[len(reproduce.SPEEDS) + 3].update(n_diverged=1)
     assert rows[len(reproduce.SPEEDS) + 3]["law"] == 2
     assert not _claims.law2_flies_with_paper_gains(_claims.Facts(rows, steady))["reproduced"]
+
+
+def _scaled_rows(variant, factor=1.0, diverged=False):
+    """Rows of law 1, paper's gains: the paper's ISE x ``factor``, or all diverged."""
+    rows = [r for r in _paper_rows(variant) if (r["gains"], r["law"]) == ("paper", 1)]
+    for r in rows:
+        r["ise_mean"] = None if diverged else r["ise_mean"] * factor
+        r["n_diverged"] = r["n_seeds"] if diverged else 0
+    return rows
+
+
+def test_side_slip_claim_needs_both_rigid_variants_and_checks_each_part():
+    claim = _claims.rigid_body_flies_with_side_slip_loop
+    base = _paper_rows()
+    held = _scaled_rows("rigid-body", diverged=True)
+    lateral = _scaled_rows("rigid-body-lateral", 1.15)
+    assert claim(_claims.Facts(base, [])) is None
+    assert claim(_claims.Facts(base + lateral, [])) is None  # roll held at zero not flown
+    e = claim(_claims.Facts(base + held + lateral, []))
+    assert tuple(e) == reproduce.CLAIM_KEYS and e["reproduced"] is True
+    assert "W=10: 1.15" in e["evidence"] and "W=0: 16/16" in e["evidence"]
+    assert e in reproduce.check_claims(base + held + lateral, [])
+    # the side-slip loop's ISE above 1.2x the nonholonomic plant's at one W
+    worse = _scaled_rows("rigid-body-lateral", 1.15)
+    worse[3]["ise_mean"] = 1.25 * reproduce.PAPER_TABLE2[1][10.0]
+    assert claim(_claims.Facts(base + held + worse, []))["reproduced"] is False
+    # one flight of the side-slip loop diverges
+    lost = _scaled_rows("rigid-body-lateral", 1.0)
+    lost[1]["n_diverged"] = 1
+    assert claim(_claims.Facts(base + held + lost, []))["reproduced"] is False
+    # roll held at zero flies (fewer than half of the flights diverge at W = 5)
+    flies = _scaled_rows("rigid-body", diverged=True)
+    flies[2].update(ise_mean=0.1, n_diverged=7)
+    assert claim(_claims.Facts(base + flies + lateral, []))["reproduced"] is False
+
+
+def test_rigid_body_flight_figure_is_skipped_without_flight_tuned_gains():
+    note = "results/tuning/flight/best_gains.json not found: the flight-tuned rows are skipped"
+    meta = {"flight": {"flight_tuned": {"dir": "x", "note": note, "gains": None}}}
+    why = _rigid_figures.flight_figure_skip(meta)
+    assert why is not None and note in why
+    meta["flight"]["flight_tuned"]["gains"] = FLIGHT_TUNED
+    assert _rigid_figures.flight_figure_skip(meta) is None
+    assert "rigid_body_flight.png" in reproduce.FIGURES and "rigid_body_flight.png" in (
+        reproduce.OUTPUTS
+    )
 
 
 def test_cli_errors_are_one_line():

@@ -91,7 +91,7 @@ def test_delay_margin_none_when_zero_delay_diverges_and_top_when_none_does():
 def test_delay_walk_reuses_known_costs_and_checks_groups():
     winds = jq.wind_batch([0.0, 5.0], [0])
     z = np.zeros(2)
-    dead = jq.Costs(z, z, z, np.array([False, True]), z, z, z)
+    dead = jq.Costs(z, z, z, np.array([False, True]), z, z, z, z)
     known = {robustness.delay_config(DELAY_CFG, 0.0): dead}  # nothing is flown
     walk = robustness.delay_margins(
         _gains(), DELAY_CFG, winds, {"calm": np.array([True, False]),
@@ -148,15 +148,17 @@ def test_corner_rows_count_diverged_and_average_only_flights_that_flew():
     ise = np.array([0.01, 0.03, 1e3, 0.05])
     div = np.array([False, False, True, False])
     pitch = np.array([0.1, 0.2, 1.5, 0.3])
-    flown = jq.Costs(ise, ise, ise, div, pitch, z, z)
-    nominal = jq.Costs(ise / 2, ise, ise, np.zeros(n, bool), pitch, z, z)
+    roll = np.array([0.3, 0.25, 1.4, 0.5])
+    flown = jq.Costs(ise, ise, ise, div, pitch, z, z, roll)
+    nominal = jq.Costs(ise / 2, ise, ise, np.zeros(n, bool), pitch, z, z, z)
     costs = [((1.0, 1.0), nominal), ((0.8, 0.6), flown)]
     nom, (row,) = robustness.corner_rows(costs, 1, np.array([True, True, True, False]))
     assert nom["ise_mean"] == pytest.approx((0.005 + 0.015 + 500) / 3)
     assert row["n_diverged"] == 1 and row["ise_mean"] == pytest.approx(0.02)
     assert row["peak_pitch_max"] == pytest.approx(0.2)
+    assert row["peak_roll_max"] == pytest.approx(0.3) and nom["peak_roll_max"] == 0.0
     assert row["ratio_to_nominal"] == pytest.approx(0.02 / nom["ise_mean"])
-    every = jq.Costs(ise, ise, ise, np.ones(n, bool), pitch, z, z)
+    every = jq.Costs(ise, ise, ise, np.ones(n, bool), pitch, z, z, roll)
     _, (dead,) = robustness.corner_rows([((1.0, 1.0), nominal), ((1.2, 1.6), every)], 2)
     assert dead["ise_mean"] is None and dead["ratio_to_nominal"] is None and dead["n_diverged"] == 4
 
@@ -181,7 +183,7 @@ def test_cli_json_structure(tmp_path, capsys):
     assert entry["law"] == 1 and entry["delay_margin"] == 0.01
     assert set(entry["nominal"]) == set(robustness.ROW_FIELDS)
     assert set(robustness.ROW_FIELDS) == {
-        "mass_scale", "drag_scale", "ise_mean", "n_diverged", "peak_pitch_max",
+        "mass_scale", "drag_scale", "ise_mean", "n_diverged", "peak_pitch_max", "peak_roll_max",
         "ratio_to_nominal",
     }  # fmt: skip
     assert len(entry["corners"]) == 4

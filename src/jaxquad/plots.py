@@ -99,7 +99,9 @@ def paths_figure(flights, title, path, caption=None):
 
 class Panel(NamedTuple):
     """One 2-D axes of :func:`panels_figure`. ``series``: (label, x, y, style) tuples, a
-    fifth item (lower, upper) draws error bars; a label None stays out of the legend."""
+    fifth item (lower, upper) draws error bars; a label None stays out of the legend.
+    ``xlim`` / ``ylim``: (low, high) axis limits (default: matplotlib's); ``equal``: the
+    same scale on both axes (a path seen from above)."""
 
     title: str
     series: list
@@ -108,6 +110,9 @@ class Panel(NamedTuple):
     logy: bool = False
     legend_columns: int = 1
     logx: bool = False
+    xlim: tuple | None = None
+    ylim: tuple | None = None
+    equal: bool = False
 
 
 def draw_panel(ax, panel: Panel) -> None:
@@ -120,26 +125,39 @@ def draw_panel(ax, panel: Panel) -> None:
         ax.set_yscale("log")
     if panel.logx:
         ax.set_xscale("log")
+    if panel.equal:  # with fixed limits the box adapts, else the data limits do
+        fixed = panel.xlim is not None or panel.ylim is not None
+        ax.set_aspect("equal", adjustable="box" if fixed else "datalim")
+    if panel.xlim is not None:
+        ax.set_xlim(*panel.xlim)
+    if panel.ylim is not None:
+        ax.set_ylim(*panel.ylim)
     ax.set_xlabel(panel.xlabel)
     ax.set_ylabel(panel.ylabel)
     ax.set_title(panel.title)
     ax.grid(alpha=0.3, which="both" if panel.logy else "major")
     size = 8 if len(panel.series) <= 4 else 7
-    ax.legend(fontsize=size, ncol=panel.legend_columns)
+    if any(s[0] is not None for s in panel.series):
+        ax.legend(fontsize=size, ncol=panel.legend_columns)
 
 
-def panels_figure(panels, title, path, caption=None, paths=None, size=None):
-    """:class:`Panel` axes side by side, then, with ``paths`` = (title, flights), a 3-D
-    axes of flown paths (:func:`paths_3d`); ``title`` over all (None: none)."""
+def panels_figure(panels, title, path, caption=None, paths=None, size=None, columns=None):
+    """:class:`Panel` axes side by side (``columns`` per row, default all in one row),
+    then, with ``paths`` = (title, flights), a 3-D axes of flown paths
+    (:func:`paths_3d`); ``title`` over all (None: none)."""
     plt = pyplot()
     n = len(panels) + (paths is not None)
-    fig = plt.figure(figsize=size or (6.5 * n, 5.5))
+    cols = n if columns is None else min(columns, n)
+    nrows = -(-n // cols)
+    fig = plt.figure(figsize=size or (6.5 * cols, 5.5 * nrows))
     for i, panel in enumerate(panels):
-        draw_panel(fig.add_subplot(1, n, i + 1), panel)
+        draw_panel(fig.add_subplot(nrows, cols, i + 1), panel)
     if paths is not None:
-        ax = fig.add_subplot(1, n, n, projection="3d")
+        ax = fig.add_subplot(nrows, cols, n, projection="3d")
         paths_3d(ax, paths[1])
         ax.set_title(paths[0])
+    if nrows > 1:
+        fig.tight_layout(rect=(0, 0, 1, 0.96 if title else 1))
     if title:
         fig.suptitle(title)
     _finish(fig, path, caption)

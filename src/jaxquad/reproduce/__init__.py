@@ -7,12 +7,18 @@ the bundled ``paper`` job runs first where they are missing, or with ``retune``)
   and 2, mean +- std over gust seeds (default turbulence) and the turbulence-free
   (deterministic mean wind) value, for the paper's gains, the paper's gains with law 2's
   damping raised, and the tuned gains, beside the paper's Table II, for the default model
-  and each model variant (:data:`VARIANTS`, docs/model.md §11); plus the flight section
-  (rows "flight" and "flight-robustness": the flight scenario's ISE, peak pitch,
-  saturation, delay margins and mass/drag corners, docs/model.md §17-§21);
+  and each model variant (:data:`VARIANTS`, docs/model.md §11; "rigid-body": roll held
+  at zero, "rigid-body-lateral": the ground side-slip loop); plus the flight section (rows
+  "flight": the rigid body with the side-slip loop, ``Config.flight()``;
+  "flight-nonholonomic": the nonholonomic idealisation,
+  ``Config.flight(plant="nonholonomic")``; each with ISE, peak pitch, peak roll,
+  saturation; and "flight-robustness": the rigid body's delay margins and mass/drag
+  corners, docs/model.md §7, §17-§21);
 * ``fig7`` ... ``fig11``: equivalents of the paper's figures, ``ga_convergence.png``,
-  ``ise_vs_wind.png``, ``rigid_body.png`` (where the rigid-body plant diverges) and
-  ``headwind_line.png`` (full run);
+  ``ise_vs_wind.png``, ``rigid_body.png`` (roll held at zero diverges, the side-slip loop
+  flies the same helix), ``headwind_line.png`` (full run) and ``rigid_body_flight.png``
+  (one rigid-body flight under ``Config.flight()`` at W = 10 m/s, flight-tuned gains;
+  skipped, and said so, without them);
 * ``run.json``: what was run (command, machine, wall time, seeds, gains), the
   steady-state errors, divergence times and the paper's qualitative claims, each
   checked against the numbers (:data:`CLAIMS`).
@@ -24,7 +30,8 @@ where, and never over a full reproduction.
 
 Modules: ``_variants`` (winds, seeds, gain sets, model variants), ``_tuned`` (the tuning
 outputs), ``_rows`` (flying the variants, the rows), ``_flight`` (the flight section),
-``_tables`` and ``_flight_tables`` (table2.md), ``_claims``, ``_figures``, ``_run``.
+``_tables`` and ``_flight_tables`` (table2.md), ``_claims``, ``_figures`` and
+``_rigid_figures`` (the rigid body's figures), ``_run``.
 """
 
 from jaxquad.reproduce._claims import CLAIM_KEYS, CLAIMS, check_claims

@@ -11,7 +11,7 @@ from __future__ import annotations
 from functools import partial
 
 from jaxquad.reproduce._rows import find_row
-from jaxquad.reproduce._variants import PAPER_TABLE2, SPEEDS
+from jaxquad.reproduce._variants import LATERAL_BANK_LIMIT, PAPER_TABLE2, SPEEDS
 
 CLAIM_KEYS = ("claim", "source", "criterion", "reproduced", "evidence")
 LAW2_CASES = (
@@ -27,6 +27,7 @@ CASE_TEXT = {
     "tuned": "the tuned gains (one set for both laws)",
 }
 PAPER_ISE_0 = PAPER_TABLE2[1][0.0]  # law 1 without wind
+LATERAL_ISE_FACTOR = 1.2  # rigid body with the side-slip loop vs the nonholonomic plant
 
 
 def fmt(v, digits=3) -> str:
@@ -239,6 +240,41 @@ def printed_ii_tracks(f: Facts) -> dict | None:
     )
 
 
+def _counts(f: Facts, variant) -> str:
+    rs = [(w, f.row("paper", 1, w, variant)) for w in SPEEDS]
+    return ", ".join(f"W={w:g}: {r['n_diverged']}/{r['n_seeds']}" for w, r in rs if r)
+
+
+def rigid_body_flies_with_side_slip_loop(f: Facts) -> dict | None:
+    """The 6-DOF plant flies the paper's loop like the nonholonomic plant only when a
+    side-slip loop banks it (variant rigid-body-lateral); roll held at zero (variant
+    rigid-body, the paper's "rolling angle forced to the origin") diverges."""
+    lat, held = "rigid-body-lateral", "rigid-body"
+    if f.row("paper", 1, 0.0, lat) is None or f.row("paper", 1, 0.0, held) is None:
+        return None
+    a, b = f.ises("paper", 1, lat), f.ises("paper", 1)
+    ratios = [ratio(x, y) for x, y in zip(a, b, strict=True)]
+    close = all(q is not None and q <= LATERAL_ISE_FACTOR for q in ratios)
+    rows = [f.row("paper", 1, w, held) for w in SPEEDS]
+    held_diverges = all(r is not None and 2 * r["n_diverged"] >= r["n_seeds"] for r in rows)
+    return _entry(
+        "The rigid body (eqs. 20-21) flies the paper's loop like a nonholonomic vehicle only "
+        "with a side-slip loop (a coordinated turn); with the rolling angle forced to the "
+        "origin it diverges",
+        "Title and Sec. IV ('like nonholonomic vehicles'; eqs. 20-21 'with the rolling angle "
+        "forced to the origin'); docs/model.md §7",
+        "law 1, paper's gains: with the ground side-slip loop (lateral = 'ground', bank limit "
+        f"{LATERAL_BANK_LIMIT:g} rad, variant {lat}) no flight diverges at any W and the ISE "
+        f"mean is <= {LATERAL_ISE_FACTOR:g}x the nonholonomic plant's (variant default) at "
+        f"every W; with roll held at zero (variant {held}) at least half of the flights "
+        "diverge at every W",
+        f.flies_all("paper", 1, lat) and close and held_diverges,
+        f"side-slip loop: {f.series('paper', 1, lat)}; / nonholonomic: "
+        + ", ".join(f"W={w:g}: {fmt(q)}" for w, q in zip(SPEEDS, ratios, strict=True))
+        + f"; roll held at zero, diverged: {_counts(f, held)}",
+    )
+
+
 def _per_case(claim):
     return [partial(claim, variant=v, g=g) for v, g in LAW2_CASES]
 
@@ -254,6 +290,7 @@ CLAIMS = (
     table2_law1,
     table2_law2,
     printed_ii_tracks,
+    rigid_body_flies_with_side_slip_loop,
 )
 
 

@@ -1,6 +1,7 @@
 """The reproduction's figures: the data and caption of each, drawn through
 :mod:`jaxquad.plots` (paper Figs. 7-11, the GA convergence, ISE vs wind speed, the
-rigid-body plant, the straight path in head wind)."""
+rigid-body plant with roll held at zero and with the side-slip loop, the straight path in
+head wind, one rigid-body flight of the flight scenario: :mod:`._rigid_figures`)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ import os
 import numpy as np
 
 from jaxquad import plots
+from jaxquad.reproduce import _rigid_figures as rigid
 from jaxquad.reproduce._claims import fmt
 from jaxquad.reproduce._rows import find_row, trim
-from jaxquad.reproduce._tables import cell
 from jaxquad.reproduce._variants import (
     DAMPING_RATIO,
     PAPER_TABLE2,
@@ -28,8 +29,9 @@ FIGURES = (
     "fig11.png",  # 3-D paths, law 1 vs law 2, 10 m/s
     "ga_convergence.png",
     "ise_vs_wind.png",
-    "rigid_body.png",
+    "rigid_body.png",  # roll held at zero diverges, the side-slip loop flies the same helix
     "headwind_line.png",  # law 1 vs law 2 on a straight path in head wind (full run only)
+    "rigid_body_flight.png",  # one flight under Config.flight(), W = 10, flight-tuned gains
 )
 _ISE_STYLES = {
     ("paper", 1): "C0o-",
@@ -41,7 +43,8 @@ _ISE_STYLES = {
 
 
 def _file(out, i) -> str:
-    return os.path.join(out, FIGURES[i])
+    """The path of figure ``i`` (an index into :data:`FIGURES`, or its name)."""
+    return os.path.join(out, i if isinstance(i, str) else FIGURES[i])
 
 
 def _ise(tr, digits=4) -> str:
@@ -199,44 +202,6 @@ def ise_vs_wind(rows, meta, tag, out) -> dict:
     return {FIGURES[6]: cap}
 
 
-def _rigid_series(flights) -> list:
-    series = []
-    for law, ls in ((1, "-"), (2, "--")):
-        kept = flights.get(("rigid-body", "paper", law))
-        for i, w in enumerate(SPEEDS if kept is not None else ()):
-            tr = trim(kept[("turb", w)])
-            err = np.linalg.norm(np.asarray(tr.error), axis=1)
-            series.append((f"law {law}, W = {w:g} m/s", tr.t, err, f"C{i}{ls}"))
-            if bool(tr.diverged):
-                series.append((None, tr.t[-1:], err[-1:], f"C{i}x"))
-    return series
-
-
-def rigid_body(flights, rows, meta, tag, out) -> dict:
-    """Where the rigid-body plant diverges; the gentle helix law 1 flies."""
-    panel = plots.Panel(
-        "rigid-body plant, default helix, paper's gains: x = divergence", _rigid_series(flights),
-        "time [s]", "position error ||p - p_ref|| [m]", logy=True, legend_columns=2,
-    )  # fmt: skip
-    gentle = flights.get(("rigid-body-gentle", "paper", 1))
-    paths = None
-    if gentle is not None:
-        tr = gentle[("turb", 0.0)]
-        fl = [(f"flown, law 1, paper gains, no wind ({_ise(tr, 3)})", trim(tr))]
-        paths = ("rigid-body plant, gentle helix R = 10 m, w = 0.1 rad/s", fl)
-    at_rest = [(law, find_row(rows, "rigid-body", "paper", law, 0.0)) for law in (1, 2)]
-    txt = "; ".join(f"law {law} at W = 0: {cell(r).replace('**', '')}" for law, r in at_rest if r)
-    cap = (
-        "With roll held at zero nothing removes side-slip, so every turn of the default helix "
-        f"builds lateral velocity and the loop diverges ({txt}). Gust seed {meta['seeds'][0]}. "
-        "Right: the gentle helix, which law 1 flies without wind. See table2.md for every gain "
-        "set, law and wind speed."
-    )
-    title = f"Rigid-body plant (eqs. 20-21, roll held at zero){tag}"
-    plots.panels_figure([panel], title, _file(out, 7), cap, paths=paths)
-    return {FIGURES[7]: cap}
-
-
 def headwind(flights, tag, out) -> dict:
     """Law 1 vs law 2 on the straight path with a 10 m/s head wind, without gusts."""
     fl = []
@@ -260,8 +225,19 @@ def headwind(flights, tag, out) -> dict:
     return {FIGURES[8]: cap}
 
 
+def _rigid_body(flights, rows, meta, tag, out) -> dict:
+    name = "rigid_body.png"
+    return {name: rigid.rigid_body(flights, rows, meta, tag, _file(out, name))}
+
+
+def _rigid_body_flight(meta, tag, out) -> dict:
+    name = "rigid_body_flight.png"
+    return {name: rigid.rigid_body_flight(meta, tag, _file(out, name))}
+
+
 def make_figures(out, flights, rows, tuned_info, meta, say) -> dict:
-    """Every PNG into ``out``; returns {file: caption}."""
+    """Every PNG into ``out``; returns {file: caption}. A figure whose data is missing is
+    skipped, and said so (``meta["figures_skipped"]``: {file: why})."""
     plots.pyplot()  # matplotlib missing: an ImportError before any figure
     tag = " [QUICK smoke run]" if meta["quick"] else ""
     drawings = [
@@ -271,13 +247,22 @@ def make_figures(out, flights, rows, tuned_info, meta, say) -> dict:
         lambda: convergence(tuned_info, tag, out),
         lambda: ise_vs_wind(rows, meta, tag, out),
     ]
-    if ("rigid-body", "paper", 1) in flights:
-        drawings.append(lambda: rigid_body(flights, rows, meta, tag, out))
+    skipped = {}
+    if any((v, "paper", 1) in flights for v in (rigid.RIGID_HELD, rigid.RIGID_LATERAL)):
+        drawings.append(lambda: _rigid_body(flights, rows, meta, tag, out))
     if ("line-headwind", "paper", 1) in flights:
         drawings.append(lambda: headwind(flights, tag, out))
+    why = rigid.flight_figure_skip(meta)
+    if why is None:
+        drawings.append(lambda: _rigid_body_flight(meta, tag, out))
+    else:
+        skipped["rigid_body_flight.png"] = why
     notes = {}
     for draw in drawings:
         for name, caption in draw().items():
             notes[name] = caption
             say(f"wrote {os.path.join(out, name)}")
+    for name, why in skipped.items():
+        say(f"skipped {name}: {why}")
+    meta["figures_skipped"] = skipped
     return notes

@@ -1,22 +1,31 @@
-"""The flight section of the reproduction (docs/model.md §17, §18, §20, §21).
+"""The flight section of the reproduction (docs/model.md §7, §17, §18, §20, §21).
 
-Under ``Config.flight()`` (air-relative wind, trimmed start, law 2 bumpless, rotors,
-sampled control with 20 ms delay, altitude integral) it flies, on the same wind batch as
-the paper's Table II (:func:`jaxquad.reproduce.table_winds`: W = 0, 1, 5, 10 m/s x gust
-seeds at the default turbulence, plus the turbulence-free winds):
+It flies the flight scenario on two plants, on the same wind batch as the paper's Table II
+(:func:`jaxquad.reproduce.table_winds`: W = 0, 1, 5, 10 m/s x gust seeds at the default
+turbulence, plus the turbulence-free winds):
 
-* Table II rows with ``"variant": "flight"`` for the gain sets paper, paper-damped and
-  flight-tuned (``results/tuning/flight/best_gains.json``; skipped, and said so, when
-  missing), laws 1 and 2, with ``peak_pitch_max``, ``saturation_mean`` and
-  ``effort_mean`` beside the ISE (over the seeds that flew);
-* robustness rows (``"variant": "flight-robustness"``, :mod:`jaxquad.robustness`) for
-  the gain sets paper, tuned (the paper loop's tuning) and flight-tuned: the delay margin
-  and the four mass/drag corners, separately over the gusty flights at W <= 5 m/s and at
-  W = 10 m/s (docs/model.md §21: W = 10 is the edge of the envelope).
+* the rigid body with the air side-slip loop, ``Config.flight()`` (it banks to cancel the
+  air side-slip l . (v - w)_xy, a coordinated turn; air-relative wind, trimmed crabbed
+  start, law 2 bumpless, rotors, sampled control with 20 ms delay, altitude integral):
+  Table II rows with ``"variant": "flight"`` (the main rows);
+* the nonholonomic idealisation, ``Config.flight(plant="nonholonomic")`` (the same preset
+  on the plant that cannot side-slip): rows with ``"variant": "flight-nonholonomic"``;
 
-Every evaluation of one law shares one compiled loop (the corners pass the scaled plant
-as ``phys``), except one compile per grid delay of the delay walk. ``--quick`` flies
-:data:`QUICK_DURATION` s and walks the delay grid only up to :data:`QUICK_MAX_DELAY`.
+each for the gain sets paper, paper-damped and flight-tuned
+(``results/tuning/flight/best_gains.json``; skipped, and said so, when missing), laws 1
+and 2, with ``peak_pitch_max``, ``peak_roll_max`` (0 on the nonholonomic plant),
+``saturation_mean`` and ``effort_mean`` beside the ISE (over the seeds that flew); and
+
+* robustness rows (``"variant": "flight-robustness"``, ``"plant": "rigid-body"``,
+  :mod:`jaxquad.robustness`) of the rigid body for the gain sets paper, tuned (the paper
+  loop's tuning) and flight-tuned: the delay margin and the four mass/drag corners (ISE,
+  diverged, peak pitch and peak roll), separately over the gusty flights at W <= 5 m/s
+  and at W = 10 m/s (docs/model.md §21: W = 10 is the edge of the envelope).
+
+Every evaluation of one law and plant shares one compiled loop (the corners pass the
+scaled plant as ``phys``), except one compile per grid delay of the delay walk.
+``--quick`` flies :data:`QUICK_DURATION` s and walks the delay grid only up to
+:data:`QUICK_MAX_DELAY`.
 """
 
 from __future__ import annotations
@@ -29,29 +38,35 @@ from jaxquad.reproduce._rows import rows_of, split_batch, table_winds
 from jaxquad.reproduce._tuned import flight_tuned
 from jaxquad.reproduce._variants import DIRECTION, SPEEDS, TURBULENCE, Variant, strong_gains
 
-VARIANT = "flight"
-ROBUST_VARIANT = "flight-robustness"
+VARIANT = "flight"  # the rigid body with the side-slip loop: Config.flight()
+NONHOLONOMIC_VARIANT = "flight-nonholonomic"  # Config.flight(plant="nonholonomic")
+ROBUST_VARIANT = "flight-robustness"  # robustness of the rigid body
+PLANTS = {VARIANT: "rigid-body", NONHOLONOMIC_VARIANT: "nonholonomic"}
+ROBUST_PLANT = "rigid-body"
 TABLE_GAIN_SETS = ("paper", "paper-damped", "flight-tuned")
 ROBUST_GAIN_SETS = ("paper", "tuned", "flight-tuned")
 WIND_GROUPS = (("W<=5", (0.0, 1.0, 5.0)), ("W=10", (10.0,)))
 QUICK_DURATION = 5.0  # s
 QUICK_MAX_DELAY = 0.005  # s: --quick walks 0 and 5 ms only
-EXTRA_KEYS = ("peak_pitch_max", "saturation_mean", "effort_mean")
+EXTRA_KEYS = ("peak_pitch_max", "peak_roll_max", "saturation_mean", "effort_mean")
 CONFIG_KEYS = (
     "start", "actuators", "control", "delay", "altitude_ki", "mass_scale", "drag_scale",
     "thrust_to_weight", "arm_length", "yaw_moment_ratio", "motor_time_constant",
+    "lateral_gain", "lateral_drag_ff", "lateral_rate", "kp_phi", "kd_phi",
 )  # fmt: skip
 TITLE = (
-    "the flight scenario (`Config.flight()`: air-relative wind, trimmed start, law 2 "
-    "bumpless, four rotors with thrust-to-weight 2 and 30 ms motor lag, control sampled at "
-    "1/dt with a 20 ms delay, altitude integral 8 s^-3)"
+    "the flight scenario on the rigid body with the side-slip loop (`Config.flight()`), "
+    'beside the nonholonomic idealisation (`Config.flight(plant="nonholonomic")`)'
 )
 
 
-def config(law, quick):
+def config(law, quick, plant=ROBUST_PLANT):
+    """``Config.flight`` for ``law`` on ``plant`` ("rigid-body": the preset itself,
+    "nonholonomic": the idealisation), :data:`QUICK_DURATION` s under ``quick``."""
     import jaxquad as jq
 
-    return jq.Config.flight(law=law, **({"duration": QUICK_DURATION} if quick else {}))
+    kw = {"duration": QUICK_DURATION} if quick else {}
+    return jq.Config.flight(law=law, plant=plant, **kw)
 
 
 def group_masks(seeds, speeds) -> dict:
@@ -67,11 +82,12 @@ def group_masks(seeds, speeds) -> dict:
     return out
 
 
-def _table_rows(costs, gname, law, seeds, cfg, quick, dtype) -> list[dict]:
-    """Table II rows of one flight batch, with the flight metrics and settings."""
+def _table_rows(costs, variant, gname, law, seeds, cfg, quick, dtype) -> list[dict]:
+    """Table II rows of one flight batch of ``variant`` (a key of :data:`PLANTS`), with
+    the flight metrics and settings."""
     from jaxquad._summary import summarize
 
-    var = Variant(VARIANT, TITLE, ())
+    var = Variant(variant, TITLE, ())
     rows = rows_of(costs, var, gname, law, seeds, cfg, quick, dtype)
     extra = [s for _, c, n in split_batch(costs, len(seeds)) for s in summarize(c, law, SPEEDS, n)]
     for r, s in zip(rows, extra, strict=True):
@@ -94,7 +110,8 @@ def _robust_rows(g, gname, cfg, costs, winds, seeds, max_delay, quick, dtype) ->
         w = walk["groups"][name]
         out.append(
             {
-                "variant": ROBUST_VARIANT, "gains": gname, "law": cfg.law, "wind_group": name,
+                "variant": ROBUST_VARIANT, "plant": cfg.plant, "lateral": cfg.lateral,
+                "gains": gname, "law": cfg.law, "wind_group": name,
                 "wind_speed": None,  # a group of speeds: wind_speeds
                 "wind_speeds": list(ws), "turbulence": TURBULENCE, "seeds": list(seeds),
                 "n_flights": w["n_flights"], "delay_margin": w["delay_margin"],
@@ -133,25 +150,36 @@ def run_section(gain_sets, seeds, quick, dtype, tuning_dir, say):
     max_delay = QUICK_MAX_DELAY if quick else robustness.DELAY_MAX
     rows, robust, timings = [], [], []
     say(
-        f"flight section: gains {', '.join(table_sets)} (table), {', '.join(robust_sets)} "
-        f"(robustness); flight-tuned gains {note}"
+        f"flight section: rigid body (Config.flight()) and nonholonomic plant; gains "
+        f"{', '.join(table_sets)} (table), {', '.join(robust_sets)} (robustness, rigid "
+        f"body); flight-tuned gains {note}"
     )
     for law in (1, 2):
-        cfg = config(law, quick)
-        t0 = time.perf_counter()
-        for gname in dict.fromkeys([*table_sets, *robust_sets]):
-            g = gains[gname]
-            costs = jq.evaluate(g, cfg, winds)
-            if gname in table_sets:
-                rows += _table_rows(costs, gname, law, seeds, cfg, quick, dtype)
-            if gname in robust_sets:
-                robust += _robust_rows(g, gname, cfg, costs, winds, seeds, max_delay, quick, dtype)
-        seconds = time.perf_counter() - t0
-        timings.append({"variant": VARIANT, "law": law, "seconds": seconds})
-        say(f"flight law {law}: table and robustness in {seconds:.1f} s")
+        for variant, plant in PLANTS.items():
+            cfg = config(law, quick, plant)
+            robust_here = robust_sets if plant == ROBUST_PLANT else []
+            t0 = time.perf_counter()
+            for gname in dict.fromkeys([*table_sets, *robust_here]):
+                g = gains[gname]
+                costs = jq.evaluate(g, cfg, winds)
+                if gname in table_sets:
+                    rows += _table_rows(costs, variant, gname, law, seeds, cfg, quick, dtype)
+                if gname in robust_here:
+                    robust += _robust_rows(
+                        g, gname, cfg, costs, winds, seeds, max_delay, quick, dtype
+                    )
+            seconds = time.perf_counter() - t0
+            timings.append({"variant": variant, "law": law, "seconds": seconds})
+            what = "table and robustness" if robust_here else "table"
+            say(f"flight law {law}, {plant} plant: {what} in {seconds:.1f} s")
+    settings = {
+        v: {k: x for k, x in config_settings(config(1, quick, p)).items() if k != "law"}
+        for v, p in PLANTS.items()
+    }
     cfg = config(1, quick)
     meta = {
-        "config": {k: v for k, v in config_settings(cfg).items() if k != "law"},
+        "config": settings[VARIANT], "nonholonomic_config": settings[NONHOLONOMIC_VARIANT],
+        "plants": dict(PLANTS), "robustness_plant": ROBUST_PLANT,
         "duration": cfg.duration, "dt": cfg.dt, "seeds": list(seeds),
         "table_gain_sets": table_sets, "robustness_gain_sets": robust_sets,
         "flight_tuned": {"dir": tuning_dir, "note": note, "gains": values},

@@ -19,10 +19,11 @@ ROW_KEYS = (
     "variant", "gains", "law", "wind_speed", "turbulence", "ise_mean", "ise_std", "n_seeds",
     "n_diverged", "paper_ise",
 )  # fmt: skip
-_CONFIG_KEYS = ("plant", "wind_coupling", "ii_form", "law2_start", "path")
+_CONFIG_KEYS = ("plant", "wind_coupling", "lateral", "bank_limit", "ii_form", "law2_start", "path")
 _SERIES = (
     "t", "position", "reference", "velocity", "attitude", "forward_speed", "velocity_command",
-    "speed_command", "heading_command", "inputs", "error", "heading_error", "wind",
+    "speed_command", "heading_command", "inputs", "applied_inputs", "rotor_thrust", "error",
+    "heading_error", "wind",
 )  # fmt: skip
 
 

@@ -16,6 +16,7 @@ SEEDS_QUICK = (2000, 2001)
 QUICK_DURATION = 15.0  # s: long enough for the paper's law-2 gains and the rigid body to diverge
 TURBULENCE = 0.2  # I_h (I_v = I_h / 2): the spec's default
 DIRECTION = math.pi / 2  # lateral wind along +Y
+LATERAL_BANK_LIMIT = 0.8  # rad: the bank limit of variant rigid-body-lateral
 
 # The paper's Table II (ISE, m^2), docs/model.md §11.
 PAPER_TABLE2 = {
@@ -142,6 +143,14 @@ VARIANTS = (
         rollout_laws=(1, 2),
     ),
     Variant(
+        "rigid-body-lateral",
+        "rigid-body plant with the ground side-slip loop (bank to cancel l . v_xy, a "
+        "coordinated turn, docs/model.md §7; bank limit 0.8 rad, k_y = 3 1/s, roll PD 225 / "
+        "30), default helix R = 2 m, w = 0.5 rad/s",
+        (("plant", "rigid-body"), ("lateral", "ground"), ("bank_limit", LATERAL_BANK_LIMIT)),
+        rollout_laws=(1,),
+    ),
+    Variant(
         "rigid-body-gentle",
         "rigid-body plant on a gentle helix (R = 10 m, w = 0.1 rad/s: ground speed 1 m/s)",
         (("plant", "rigid-body"), ("path_params", (("omega", 0.1), ("radius", 10.0)))),
@@ -163,8 +172,11 @@ VARIANTS = (
     ),
 )
 # --quick flies the model options that change the loop most (the paper-form I&I, the air-relative
-# wind, the rigid body); the other variants add compile time, not checks.
-QUICK_VARIANTS = ("ii-paper-form", "air-relative", "rigid-body", "rigid-body-gentle")
+# wind, the rigid body with roll held at zero and with the side-slip loop); the other variants
+# add compile time, not checks.
+QUICK_VARIANTS = (
+    "ii-paper-form", "air-relative", "rigid-body", "rigid-body-lateral", "rigid-body-gentle",
+)  # fmt: skip
 
 
 def choose_variants(names, quick) -> list[Variant]:

@@ -129,6 +129,8 @@ def objective_label(job) -> str:
         terms += " + effort term"
     if job.pitch_weight:
         terms += " + pitch term"
+    if job.roll_weight:
+        terms += " + roll term"
     randomised = job.mass_scale_range is not None or job.drag_scale_range is not None
     where = "training flights (randomised plants)" if randomised else "training winds"
     if len(job.paths) > 1:

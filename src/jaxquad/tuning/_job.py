@@ -63,6 +63,8 @@ class Job:
     effort_weight: float = 0.0
     pitch_limit: float = 0.6
     pitch_weight: float = 0.0
+    roll_limit: float = 0.6
+    roll_weight: float = 0.0
     mass_scale_range: tuple | None = None
     drag_scale_range: tuple | None = None
 
@@ -86,7 +88,7 @@ SECTIONS = {
     "wind": {"mean_speeds", "train_seeds", "heldout_seeds", "turbulence", "direction"},
     "ga": {"population", "generations", "checkpoint_every", *GAParams._fields} - {"pop_size"},
     "refine": {"steps", "learning_rate", "clip_norm"},
-    "objective": {"effort", "pitch_limit", "pitch_weight"},
+    "objective": {"effort", "pitch_limit", "pitch_weight", "roll_limit", "roll_weight"},
     "randomize": {"mass_scale", "drag_scale"},
     "waypoints": set(WAYPOINT_KEYS),  # the keys of each [waypoints.NAME]
 }  # fmt: skip
@@ -139,13 +141,18 @@ def _config_section(raw, scenario) -> dict:
 
 
 def _objective_section(raw) -> dict:
-    """[objective]: effort and pitch-limit terms of the flight cost (docs/model.md §19)."""
+    """[objective]: effort, pitch-limit and roll-limit terms of the flight cost
+    (docs/model.md §19)."""
     obj = raw.get("objective", {})
     limit = obj.get("pitch_limit", 0.6)
     return dict(
         effort_weight=float(_num("objective.effort", obj.get("effort", 0.0), lo=0)),
         pitch_limit=float(_num("objective.pitch_limit", limit, lo=0, open_lo=True)),
         pitch_weight=float(_num("objective.pitch_weight", obj.get("pitch_weight", 0.0), lo=0)),
+        roll_limit=float(
+            _num("objective.roll_limit", obj.get("roll_limit", 0.6), lo=0, open_lo=True)
+        ),
+        roll_weight=float(_num("objective.roll_weight", obj.get("roll_weight", 0.0), lo=0)),
     )
 
 

@@ -2,13 +2,14 @@
 
 J(gains) is the mean, over the training flights (every training path x mean speed x gust
 seed, §3-4) and over the job's laws, of the flight cost: the ISE (eq. 42, §8), plus
-``effort`` x the flight's control effort and ``pitch_weight`` x max(0, peak_pitch -
-pitch_limit)^2. A diverged flight costs the divergence penalty ``config.penalty`` alone
-(§8). With a ``[randomize]`` section each training flight flies its own plant, mass and
-drag scaled by factors drawn once from the job's seed (§15): n_paths x n_winds draws in one
-call, path-major (path i flies draws [i n_winds, (i + 1) n_winds)). Every individual flies
-the same gusts and plants (common random numbers). With one path (no ``paths`` key) all of
-this is the single-path objective it always was, bit for bit.
+``effort`` x the flight's control effort, ``pitch_weight`` x max(0, peak_pitch -
+pitch_limit)^2 and ``roll_weight`` x max(0, peak_roll - roll_limit)^2. A diverged flight
+costs the divergence penalty ``config.penalty`` alone (§8). With a ``[randomize]``
+section each training flight flies its own plant, mass and drag scaled by factors drawn
+once from the job's seed (§15): n_paths x n_winds draws in one call, path-major (path i
+flies draws [i n_winds, (i + 1) n_winds)). Every individual flies the same gusts and
+plants (common random numbers). With one path (no ``paths`` key) all of this is the
+single-path objective it always was, bit for bit.
 """
 
 from __future__ import annotations
@@ -53,10 +54,13 @@ def flight_cost(costs: jq.Costs, job: Job):
     extra = None
     if job.effort_weight:
         extra = job.effort_weight * costs.effort
-    if job.pitch_weight:
-        over = jnp.maximum(costs.peak_pitch - job.pitch_limit, 0.0)
-        term = job.pitch_weight * over**2
-        extra = term if extra is None else extra + term
+    for weight, peak, limit in (
+        (job.pitch_weight, costs.peak_pitch, job.pitch_limit),
+        (job.roll_weight, costs.peak_roll, job.roll_limit),
+    ):
+        if weight:
+            term = weight * jnp.maximum(peak - limit, 0.0) ** 2
+            extra = term if extra is None else extra + term
     if extra is None:
         return costs.ise
     return jnp.where(costs.diverged, costs.ise, costs.ise + extra)
@@ -167,6 +171,8 @@ def objective_settings(job: Job) -> dict:
             "effort": job.effort_weight,
             "pitch_limit": job.pitch_limit,
             "pitch_weight": job.pitch_weight,
+            "roll_limit": job.roll_limit,
+            "roll_weight": job.roll_weight,
         },
         "randomize": {
             "mass_scale": None if job.mass_scale_range is None else list(job.mass_scale_range),
