@@ -319,3 +319,27 @@ def test_flight_preset_flies_the_committed_gains_without_divergence():
         assert not bool(jnp.any(costs.diverged)), (law, costs.diverged)
         assert float(jnp.max(costs.peak_roll)) < 0.65
         assert float(jnp.min(costs.peak_roll)) > 0.0
+
+
+def test_rigid_body_acceleration_is_eq_20_with_body_axis_drag():
+    """The plant's written-out products against eq. 20 in matrix form, R D R^T (v - w)."""
+    cfg = jq.Config(plant="rigid-body")
+    phys = cfg.physical(F64)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        v, u, w = rng.normal(size=12), rng.normal(size=4), rng.normal(size=3)
+        got = np.asarray(vehicle_derivative(jnp.asarray(v), jnp.asarray(u), jnp.asarray(w), phys,
+                                            cfg))  # fmt: skip
+        phi, th, psi = v[6:9]
+        rz = np.array([[math.cos(psi), -math.sin(psi), 0], [math.sin(psi), math.cos(psi), 0],
+                       [0, 0, 1]])  # fmt: skip
+        ry = np.array(
+            [[math.cos(th), 0, math.sin(th)], [0, 1, 0], [-math.sin(th), 0, math.cos(th)]]
+        )
+        rx = np.array([[1, 0, 0], [0, math.cos(phi), -math.sin(phi)],
+                       [0, math.sin(phi), math.cos(phi)]])  # fmt: skip
+        r = rz @ ry @ rx
+        d = np.diag([cfg.drag_x, cfg.drag_y, cfg.drag_z])
+        acc = u[0] * r[:, 2] / cfg.mass - r @ d @ r.T @ (v[3:6] - w) - [0, 0, cfg.gravity]
+        np.testing.assert_allclose(got[3:6], acc, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(got[0:3], v[3:6], rtol=0)

@@ -151,8 +151,8 @@ def trim_residual(p0, ref0, w0, plant, config):
     return jnp.stack([a[0] * c + a[1] * s, -a[0] * s + a[1] * c, a[2]])
 
 
-def rotation(att):
-    """Body-to-inertial rotation R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler), (3, 3)."""
+def _rotation_rows(att):
+    """The entries of R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler) as rows of scalars."""
     phi, th, psi = att
     cf, sf, ct, st, cp, sp = (
         jnp.cos(phi),
@@ -162,13 +162,16 @@ def rotation(att):
         jnp.cos(psi),
         jnp.sin(psi),
     )
-    return jnp.array(
-        [
-            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-            [-st, ct * sf, ct * cf],
-        ]
+    return (
+        (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf),
+        (sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf),
+        (-st, ct * sf, ct * cf),
     )
+
+
+def rotation(att):
+    """Body-to-inertial rotation R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler), (3, 3)."""
+    return jnp.array(_rotation_rows(att))
 
 
 def vehicle_derivative(v, u, w, phys, config):
@@ -190,12 +193,15 @@ def vehicle_derivative(v, u, w, phys, config):
             [x_dot, y_dot, z_dot, speed_dot, z_ddot, th_dot, u3 / phys.iy, psi_dot, u4 / phys.iz]
         )  # eqs. 23, 25-26
     vel, att, rates = v[3:6], v[6:9], v[9:12]
-    r = rotation(att)
-    drag = jnp.stack([phys.drag_x, phys.drag_y, phys.drag_z])
-    a_aero = -r @ (drag * (r.T @ (vel - w)))
-    acc = (
-        u1 * r[:, 2] / m + a_aero + jnp.stack([0.0, 0.0, -phys.gravity]).astype(vel.dtype)
-    )  # eq. 20
+    r = _rotation_rows(att)
+    rel = vel - w
+    # a_aero = -R D R^T (v - w), its products written out (a 3x3 dot is a separate kernel
+    # per call on XLA:CPU; these fuse with the rest of the step)
+    body = [(r[0][i] * rel[0] + r[1][i] * rel[1]) + r[2][i] * rel[2] for i in range(3)]
+    db = [phys.drag_x * body[0], phys.drag_y * body[1], phys.drag_z * body[2]]
+    a_aero = [-((r[j][0] * db[0] + r[j][1] * db[1]) + r[j][2] * db[2]) for j in range(3)]
+    thrust = [u1 * r[j][2] / m + a_aero[j] for j in range(3)]
+    acc = jnp.stack([thrust[0], thrust[1], thrust[2] - phys.gravity])  # eq. 20
     phi_d, th_d, psi_d = rates
     ix, iy, iz = phys.ix, phys.iy, phys.iz
     ang = jnp.stack(
