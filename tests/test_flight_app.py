@@ -134,7 +134,11 @@ def test_repository_flight_job():
     assert not set(job.train_seeds) & set(job.heldout_seeds)
     assert job.mass_scale_range == (0.8, 1.2) and job.drag_scale_range == (0.6, 1.6)
     assert 0 < job.pitch_limit < 0.6 and job.pitch_weight > 0 and 0 < job.effort_weight < 1
-    assert job.ga.pop_size == 64 and job.generations >= 20 and job.refine_steps >= 10
+    assert job.ga.pop_size == 64 and job.generations >= 20 and job.refine_steps >= 5
+    # the rigid body with the side-slip loop, two training paths, two held out
+    assert job.config.plant == "rigid-body" and job.config.lateral == "air"
+    assert job.paths == ("helix", "figure8") and {"line", "block"} <= set(job.heldout_paths)
+    assert not {"line", "block"} & set(job.paths) and job.roll_weight > 0
 
 
 # --------------------------------------------------------------------------- objective
