@@ -174,9 +174,7 @@ VARIANTS = (
 # --quick flies the model options that change the loop most (the paper-form I&I, the air-relative
 # wind, the rigid body with roll held at zero and with the side-slip loop); the other variants
 # add compile time, not checks.
-QUICK_VARIANTS = (
-    "ii-paper-form", "air-relative", "rigid-body", "rigid-body-lateral", "rigid-body-gentle",
-)  # fmt: skip
+QUICK_VARIANTS = ("ii-paper-form", "air-relative", "rigid-body", "rigid-body-lateral")
 
 
 def choose_variants(names, quick) -> list[Variant]:
