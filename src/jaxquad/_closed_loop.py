@@ -34,6 +34,7 @@ from jaxquad._control import (
 )
 from jaxquad._cost import cost_integrands
 from jaxquad._dynamics import (
+    air_velocity_xy,
     kinematics,
     loop_velocity,
     start_vehicle,
@@ -117,7 +118,7 @@ def _roll(b, kin, w, nominal, config):
     if config.lateral == "none":
         return roll_torque(kin.att, kin.rates, nominal, config)
     u = loop_velocity(kin, w, config)
-    air = jnp.stack([kin.vel[0] - w[0], kin.vel[1] - w[1]])
+    air = air_velocity_xy(kin.vel, w)
     r = kin.rates[2] if config.lateral_rate == "measured" else b.heading[1]
     phi_c = bank_command(kin.speed, u, air, kin.att, r, nominal, config)
     return roll_torque(kin.att, kin.rates, nominal, config, phi_c)

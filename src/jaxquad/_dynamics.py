@@ -59,11 +59,16 @@ def kinematics(v, w, config) -> Kinematics:
     return Kinematics(p, vel, att, rates, u[0] * jnp.cos(psi) + u[1] * jnp.sin(psi))
 
 
+def air_velocity_xy(vel, w):
+    """(v - w)_xy (2,): the planar air velocity of an inertial velocity ``vel``."""
+    return jnp.stack([vel[0] - w[0], vel[1] - w[1]])
+
+
 def _rigid_loop_velocity(vel, w, config):
     """u (2,): the rigid body's ground velocity v_xy, or (v - w)_xy with the air-relative
     coupling (docs/model.md §2b)."""
     if config.wind_coupling == "air-relative":
-        return jnp.stack([vel[0] - w[0], vel[1] - w[1]])
+        return air_velocity_xy(vel, w)
     return vel[:2]
 
 
