@@ -44,6 +44,7 @@ from jaxquad._dynamics import (
 from jaxquad._filters import filter3, filter3_rest
 from jaxquad._guidance import commanded_velocity, law2_delta0, speed_and_heading_input
 from jaxquad._paths import path_function, reference
+from jaxquad._trig import cos
 from jaxquad._wind import wind_at
 
 
@@ -130,7 +131,7 @@ def _demand(b, kin, ref, w, jerk, gains, nominal, config):
     u1 = altitude_thrust(kin.p[2], kin.vel[2], ref, kin.att, nominal, config, zeta)
     u2 = _roll(b, kin, w, nominal, config) if config.plant == "rigid-body" else 0 * u1
     # the forward force is u1 sin(theta) cos(phi): rho = m / (u1 cos phi) with the loop
-    u1_fwd = u1 if config.lateral == "none" else u1 * jnp.cos(kin.att[0])
+    u1_fwd = u1 if config.lateral == "none" else u1 * cos(kin.att[0])
     u3 = ii_pitch_torque(
         kin.speed, kin.att, kin.rates, u1_fwd, b.speed, jerk, gains, nominal, config.ii_form
     )

@@ -17,6 +17,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from jaxquad._guidance import wrap
+from jaxquad._trig import atan, cos, sin
 
 
 def altitude_thrust(z, z_dot, ref, att, phys, config, zeta=None):
@@ -28,7 +29,7 @@ def altitude_thrust(z, z_dot, ref, att, phys, config, zeta=None):
     acc = g + ref.a[2] - config.kd_z * (z_dot - ref.v[2]) - config.kp_z * (z - ref.p[2])
     if zeta is not None:
         acc = acc - config.altitude_ki * zeta
-    tilt = jnp.maximum(jnp.cos(att[0]) * jnp.cos(att[1]), config.cos_floor)
+    tilt = jnp.maximum(cos(att[0]) * cos(att[1]), config.cos_floor)
     return jnp.clip(m * acc / tilt, config.thrust_min_g * m * g, config.thrust_max_g * m * g)
 
 
@@ -43,7 +44,7 @@ def bank_command(speed, u, air_xy, att, turn_rate, phys, config):
     ``speed`` V = u . h; ``u`` (2,) the velocity the loops act on; ``air_xy`` (2,) the
     air velocity (v - w)_xy, whose side-slip the drag feed-forward cancels; ``turn_rate``
     r (psi_dot or chi_d_dot, ``lateral_rate``). A left turn (r > 0) banks phi_c < 0."""
-    c, s = jnp.cos(att[2]), jnp.sin(att[2])
+    c, s = cos(att[2]), sin(att[2])
     v_lat = -s * u[0] + c * u[1]
     v_lat_air = -s * air_xy[0] + c * air_xy[1]
     a_lat = (
@@ -51,7 +52,7 @@ def bank_command(speed, u, air_xy, att, turn_rate, phys, config):
         + config.lateral_drag_ff * phys.drag_y * v_lat_air
         - config.lateral_gain * v_lat
     )
-    phi_c = -jnp.arctan(a_lat * jnp.cos(att[1]) / phys.gravity)
+    phi_c = -atan(a_lat * cos(att[1]) / phys.gravity)
     return jnp.clip(phi_c, -config.bank_limit, config.bank_limit)
 
 

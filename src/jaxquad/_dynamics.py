@@ -22,6 +22,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad._trig import atan, atan2, cos, sin
+
 
 class Kinematics(NamedTuple):
     """What guidance, control and the cost read from a vehicle state (all unbatched).
@@ -45,7 +47,7 @@ def kinematics(v, w, config) -> Kinematics:
     """Read a vehicle state (9,) or (12,)."""
     if config.plant == "nonholonomic":
         x, y, z, speed, z_dot, th, th_dot, psi, psi_dot = v
-        vel = jnp.stack([speed * jnp.cos(psi), speed * jnp.sin(psi), z_dot])
+        vel = jnp.stack([speed * cos(psi), speed * sin(psi), z_dot])
         if config.wind_coupling == "air-relative":
             vel = vel + jnp.stack([w[0], w[1], jnp.zeros_like(w[0])])
         zero = jnp.zeros_like(th)
@@ -56,7 +58,7 @@ def kinematics(v, w, config) -> Kinematics:
     p, vel, att, rates = v[0:3], v[3:6], v[6:9], v[9:12]
     psi = att[2]
     u = _rigid_loop_velocity(vel, w, config)
-    return Kinematics(p, vel, att, rates, u[0] * jnp.cos(psi) + u[1] * jnp.sin(psi))
+    return Kinematics(p, vel, att, rates, u[0] * cos(psi) + u[1] * sin(psi))
 
 
 def air_velocity_xy(vel, w):
@@ -89,7 +91,7 @@ def loop_velocity(kin: Kinematics, w, config):
     if config.plant == "rigid-body":
         return _rigid_loop_velocity(kin.vel, w, config)
     psi = kin.att[2]
-    return kin.speed * jnp.stack([jnp.cos(psi), jnp.sin(psi)])
+    return kin.speed * jnp.stack([cos(psi), sin(psi)])
 
 
 def start_vehicle(p0, ref0, w0, plant, config):
@@ -108,17 +110,17 @@ def start_vehicle(p0, ref0, w0, plant, config):
     v_xy = ref0.v[:2]
     if config.plant == "rigid-body":
         psi = ref0.chi
-        v_air = (ref0.v[0] - w0[0]) * jnp.cos(psi) + (ref0.v[1] - w0[1]) * jnp.sin(psi)
+        v_air = (ref0.v[0] - w0[0]) * cos(psi) + (ref0.v[1] - w0[1]) * sin(psi)
     elif config.wind_coupling == "air-relative":  # V_a h = V_ref,xy(0) - w_xy(0)
         air = v_xy - w0[:2]
-        psi = jnp.arctan2(air[1], air[0])
+        psi = atan2(air[1], air[0])
         speed = v_air = jnp.sqrt(air @ air)
     else:
         psi = ref0.chi
         speed = jnp.sqrt(v_xy @ v_xy)
-        v_air = speed - (w0[0] * jnp.cos(psi) + w0[1] * jnp.sin(psi))
-    theta0 = jnp.arctan(plant.drag_x * v_air / plant.gravity)
-    u1 = plant.mass * plant.gravity / jnp.cos(theta0)
+        v_air = speed - (w0[0] * cos(psi) + w0[1] * sin(psi))
+    theta0 = atan(plant.drag_x * v_air / plant.gravity)
+    u1 = plant.mass * plant.gravity / cos(theta0)
     if config.plant == "rigid-body":
         state = jnp.concatenate([p0, ref0.v, jnp.stack([z, theta0, psi, z, z, z])])
     else:
@@ -134,12 +136,12 @@ def _trim_rigid_lateral(p0, ref0, w0, plant, config):
     wind) and u1 = m g / (cos theta0 cos phi0). Rates zero."""
     z = jnp.zeros_like(ref0.chi)
     air = ref0.v[:2] - w0[:2]
-    psi = jnp.arctan2(air[1], air[0]) if config.lateral == "air" else ref0.chi
-    c, s = jnp.cos(psi), jnp.sin(psi)
+    psi = atan2(air[1], air[0]) if config.lateral == "air" else ref0.chi
+    c, s = cos(psi), sin(psi)
     a_f, a_l = air[0] * c + air[1] * s, -air[0] * s + air[1] * c
-    theta0 = jnp.arctan(plant.drag_x * a_f / plant.gravity)
-    phi0 = jnp.arctan(-plant.drag_y * jnp.cos(theta0) * a_l / plant.gravity)
-    u1 = plant.mass * plant.gravity / (jnp.cos(theta0) * jnp.cos(phi0))
+    theta0 = atan(plant.drag_x * a_f / plant.gravity)
+    phi0 = atan(-plant.drag_y * cos(theta0) * a_l / plant.gravity)
+    u1 = plant.mass * plant.gravity / (cos(theta0) * cos(phi0))
     state = jnp.concatenate([p0, ref0.v, jnp.stack([phi0, theta0, psi, z, z, z])])
     return state, u1
 
@@ -151,7 +153,7 @@ def trim_residual(p0, ref0, w0, plant, config):
     R D R^T with dx != dz does not, so a pitched (or rolled) trim keeps a residual."""
     state, u1 = start_vehicle(p0, ref0, w0, plant, config)
     acc = vehicle_derivative(state, jnp.stack([u1, 0 * u1, 0 * u1, 0 * u1]), w0, plant, config)
-    c, s = jnp.cos(state[8]), jnp.sin(state[8])
+    c, s = cos(state[8]), sin(state[8])
     a = acc[3:6]
     return jnp.stack([a[0] * c + a[1] * s, -a[0] * s + a[1] * c, a[2]])
 
@@ -160,12 +162,12 @@ def _rotation_rows(att):
     """The entries of R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler) as rows of scalars."""
     phi, th, psi = att
     cf, sf, ct, st, cp, sp = (
-        jnp.cos(phi),
-        jnp.sin(phi),
-        jnp.cos(th),
-        jnp.sin(th),
-        jnp.cos(psi),
-        jnp.sin(psi),
+        cos(phi),
+        sin(phi),
+        cos(th),
+        sin(th),
+        cos(psi),
+        sin(psi),
     )
     return (
         (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf),
@@ -186,14 +188,14 @@ def vehicle_derivative(v, u, w, phys, config):
     m = phys.mass
     if config.plant == "nonholonomic":
         _, _, _, speed, z_dot, th, th_dot, psi, psi_dot = v
-        c, s = jnp.cos(psi), jnp.sin(psi)
+        c, s = cos(psi), sin(psi)
         if config.wind_coupling == "air-relative":
             x_dot, y_dot = speed * c + w[0], speed * s + w[1]
-            speed_dot = u1 * jnp.sin(th) / m - phys.drag_x * speed
+            speed_dot = u1 * sin(th) / m - phys.drag_x * speed
         else:  # eq. 26 with drag on the air-relative speed along the heading
             x_dot, y_dot = speed * c, speed * s
-            speed_dot = u1 * jnp.sin(th) / m - phys.drag_x * (speed - (w[0] * c + w[1] * s))
-        z_ddot = -phys.gravity + u1 * jnp.cos(th) / m - phys.drag_z * (z_dot - w[2])
+            speed_dot = u1 * sin(th) / m - phys.drag_x * (speed - (w[0] * c + w[1] * s))
+        z_ddot = -phys.gravity + u1 * cos(th) / m - phys.drag_z * (z_dot - w[2])
         return jnp.stack(
             [x_dot, y_dot, z_dot, speed_dot, z_ddot, th_dot, u3 / phys.iy, psi_dot, u4 / phys.iz]
         )  # eqs. 23, 25-26

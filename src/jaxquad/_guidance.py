@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxquad._trig import atan2
+
 
 def _skew_apply(c, e):
     """S e for S = [[0, c], [-c, 0]]."""
@@ -78,6 +80,6 @@ def speed_and_heading_input(v_c, h, v_min):
     ok = n2 > 0
     safe = jnp.where(ok, v_c, jnp.stack([jnp.ones_like(n2), jnp.zeros_like(n2)]))
     speed = jnp.where(ok, jnp.sqrt(jnp.where(ok, n2, 1.0)), 0.0)
-    chi_c = jnp.arctan2(safe[1], safe[0])
+    chi_c = atan2(safe[1], safe[0])
     sigma = n2 / (n2 + v_min**2)
     return speed, h + sigma * wrap(chi_c - h)

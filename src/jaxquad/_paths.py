@@ -18,19 +18,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad._trig import atan2, cos, sin
+
 
 def helix(t, radius=2.0, omega=0.5, z0=1.0, climb=0.05):
     """Default path: (R sin wt, R (1 - cos wt), z0 + c t); starts heading +X, turns left."""
-    return jnp.stack(
-        [radius * jnp.sin(omega * t), radius * (1 - jnp.cos(omega * t)), z0 + climb * t]
-    )
+    return jnp.stack([radius * sin(omega * t), radius * (1 - cos(omega * t)), z0 + climb * t])
 
 
 def figure8(t, amplitude=3.0, omega=0.3, z0=1.5, height=0.5):
     """(A sin wt, A sin wt cos wt, z0 + B sin(wt/2)): turns both ways."""
-    s = jnp.sin(omega * t)
+    s = sin(omega * t)
     return jnp.stack(
-        [amplitude * s, amplitude * s * jnp.cos(omega * t), z0 + height * jnp.sin(omega * t / 2)]
+        [amplitude * s, amplitude * s * cos(omega * t), z0 + height * sin(omega * t / 2)]
     )
 
 
@@ -104,7 +104,7 @@ def reference(p_fn: Callable, t) -> RefSample:
 
     p, v, a = p_fn(t), d1(t), d2(t)
     chi_dot, chi_ddot = jax.jvp(chi_dot_fn, (t,), (jnp.ones_like(t),))
-    chi = jnp.arctan2(v[1], v[0])
+    chi = atan2(v[1], v[0])
     return RefSample(p, v, a, chi, chi_dot, chi_ddot)
 
 

@@ -24,6 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxquad._trig import cos, sin
+
 LENGTH_SCALE_H = 15.0  # L_h [m]
 LENGTH_SCALE_V = 2.0  # L_v [m]
 
@@ -136,7 +138,7 @@ def gust_params(wind: Wind, dt: float, dtype) -> GustParams:
     """Mean wind vector and OU coefficients a = exp(-dt/tau), b = sigma sqrt(1 - a^2)."""
     speed = jnp.asarray(wind.speed, dtype)
     beta = jnp.asarray(wind.direction, dtype)
-    mean = jnp.stack([speed * jnp.cos(beta), speed * jnp.sin(beta), jnp.zeros_like(speed)])
+    mean = jnp.stack([speed * cos(beta), speed * sin(beta), jnp.zeros_like(speed)])
     sig_h = jnp.asarray(wind.intensity_h, dtype) * speed
     sig_v = jnp.asarray(wind.intensity_v, dtype) * speed
     sigma = jnp.stack([sig_h, sig_h, sig_v])
