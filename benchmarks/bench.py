@@ -19,7 +19,9 @@ dt = 5 ms, turbulence I_h = 0.2), law 1 and law 2:
 Default sizes: batches 1, 64, 1024, 8192, both laws up to 1024 and law 1 alone above
 (``--large-laws 1,2`` adds law 2); roughly 12-15 minutes on 2 idle cores, ``--quick`` about 2.
 Timings are never asserted anywhere; they mean something only on an otherwise idle machine
-(the json records the load average before and after the run).
+(the json records the load average before and after the run). The JAX peers (diffrax,
+crazyflow; the optional ``peers`` extra) have their own command, ``python -m
+benchmarks.jax_peers``: they need a process per device count and crazyflow's SciPy setting.
 """
 
 from __future__ import annotations

@@ -179,7 +179,7 @@ def test_flight_cost_terms_and_diverged_penalty_alone(tmp_path):
 def test_objective_equals_hand_computation_from_evaluate(tmp_path):
     job = _job(
         tmp_path,
-        TINY.replace("laws = 1", 'laws = "both"')
+        TINY.replace("laws = 1", 'x64 = true\nlaws = "both"')
         + "[objective]\neffort = 0.3\npitch_limit = 0.01\npitch_weight = 20\n",
     )
     single, population = tuning.make_objective(job)
@@ -204,7 +204,7 @@ def test_objective_equals_hand_computation_from_evaluate(tmp_path):
 
 @pytest.mark.slow
 def test_randomised_plants_deterministic_in_range_and_used(tmp_path):
-    text = TINY + "[randomize]\nmass_scale = [0.8, 1.2]\ndrag_scale = [0.6, 1.6]\n"
+    text = "x64 = true\n" + TINY + "[randomize]\nmass_scale = [0.8, 1.2]\ndrag_scale = [0.6, 1.6]\n"
     job = _job(tmp_path, text)
     ms, ds = tuning.plant_draws(job, 4)
     ms2, ds2 = tuning.plant_draws(_job(tmp_path, text, "again.toml"), 4)
@@ -215,7 +215,7 @@ def test_randomised_plants_deterministic_in_range_and_used(tmp_path):
     assert np.unique(np.asarray(ms)).size == 4 and not np.allclose(ms, ds)
     other, _ = tuning.plant_draws(_job(tmp_path, text.replace("seed = 3", "seed = 4")), 4)
     assert not np.allclose(ms, other)
-    only_mass = _job(tmp_path, TINY + "[randomize]\nmass_scale = [0.8, 1.2]\n")
+    only_mass = _job(tmp_path, "x64 = true\n" + TINY + "[randomize]\nmass_scale = [0.8, 1.2]\n")
     ms3, ds3 = tuning.plant_draws(only_mass, 4)
     np.testing.assert_array_equal(ms3, ms)  # the same stream per factor
     np.testing.assert_array_equal(ds3, np.ones(4))

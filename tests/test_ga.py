@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from jaxquad._ga import GAParams, GAState, ga_ask, ga_init, ga_minimize, ga_step, ga_tell
-from jaxquad.tuning._run import RunContext, _generation_fn
+from jaxquad.tuning._search import make_search
 
 X_STAR = np.array([0.3, -1.2, 2.0, 0.7])
 
@@ -171,14 +171,16 @@ def test_tuning_generation_is_one_ga_step():
     """The tuning job's jitted generation (ask, population objective, tell) is ga_step."""
     lower, upper = box(4, -3.0, 3.0)
     params = GAParams(pop_size=16, n_elite=2)
-    job = type("Job", (), {"ga": params})()
+    job = type("Job", (), {"ga": params, "search": "ga", "search_key": 9})()
 
     def population(pop):  # the tuning objective's shape: (J per individual, diverged share)
         return sphere(pop), jnp.asarray(0.0)
 
-    ctx = RunContext(job, "", None, lower.dtype, lower, upper, None, population, 0.0)
-    generation = _generation_fn(ctx)
+    search = make_search(job, lower, upper, population, lower.dtype)
+    generation = search.generation
     mine = theirs = ga_init(jax.random.PRNGKey(9), lower, upper, params)
+    for a, b in zip(jax.tree.leaves(search.init()), jax.tree.leaves(mine), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # seeded by search_key
     for _ in range(4):
         mine, fit, div = generation(mine)
         theirs, f = ga_step(theirs, sphere, lower, upper, params)

@@ -47,27 +47,29 @@ def test_genome_round_trip():
 def test_refinement_lowers_objective_with_finite_gradients():
     job = tuning.load_job(SMOKE)
     single, _ = tuning.make_objective(job)
-    x = tuning.gains_to_genome(jq.Gains.paper()._replace(lam=jnp.asarray(8.0)), job.tune)
-    x = x.astype(jnp.result_type(float))
-    vg = jax.jit(jax.value_and_grad(single))
-    opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.05))
-    state = opt.init(x)
-    j0, g0 = vg(x)
-    assert np.all(np.isfinite(np.asarray(g0))) and float(jnp.abs(g0).max()) > 0
-    for _ in range(10):
-        j, g = vg(x)
-        upd, state = opt.update(g, state, x)
-        x = optax.apply_updates(x, upd)
-    assert float(single(x)) < 0.95 * float(j0)
+    with job.precision():  # the smoke job's float32, as run_job flies it
+        x = tuning.gains_to_genome(jq.Gains.paper(job.dtype)._replace(lam=8.0), job.tune)
+        vg = jax.jit(jax.value_and_grad(single))
+        opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.05))
+        state = opt.init(x)
+        j0, g0 = vg(x)
+        assert j0.dtype == g0.dtype == np.float32
+        assert np.all(np.isfinite(np.asarray(g0))) and float(jnp.abs(g0).max()) > 0
+        for _ in range(10):
+            j, g = vg(x)
+            upd, state = opt.update(g, state, x)
+            x = optax.apply_updates(x, upd)
+        assert float(single(x)) < 0.95 * float(j0)
 
 
 @pytest.mark.slow
 def test_population_objective_matches_single():
     job = tuning.load_job(SMOKE)
     single, population = tuning.make_objective(job)
-    pop = jnp.log(jnp.asarray([[5.0, 30.0, 7.0, 3.0], [2.0, 10.0, 4.0, 2.0]]))
+    pop = np.log(np.asarray([[5.0, 30.0, 7.0, 3.0], [2.0, 10.0, 4.0, 2.0]], np.float32))
     j, div = population(pop)
-    np.testing.assert_allclose(j, [single(pop[0]), single(pop[1])], rtol=1e-12)
+    assert j.dtype == np.float32  # the job's float32 in this x64 process
+    np.testing.assert_allclose(j, [single(pop[0]), single(pop[1])], rtol=1e-6)
     assert 0.0 <= float(div) <= 1.0
 
 
@@ -451,20 +453,77 @@ def test_tune_prints_report_writes_timings_apart_and_reruns_identically(tmp_path
     assert "timings.json" in changed
 
 
+def _float_arrays(out):
+    """{name: dtype} of the checkpoint's floating arrays."""
+    with np.load(os.path.join(out, "checkpoint.npz")) as z:
+        return {k: z[k].dtype for k in z.files if z[k].dtype.kind == "f"}
+
+
+def _is_float32(v) -> bool:
+    return float(np.float32(v)) == v
+
+
 @pytest.mark.slow
-def test_cli_turns_on_x64_for_a_job_that_asks(tmp_path):
-    job_file, out = _job_and_folder(tmp_path, "x64 = true\n" + TINY)
-    (out / "checkpoint.npz").write_bytes(b"")
-    # float32 unless the command enables x64: then run_job would refuse the job first
-    env = dict(os.environ, JAX_ENABLE_X64="0")
-    res = subprocess.run(
-        [sys.executable, "-m", "jaxquad.cli", "tune", job_file, "--out", str(out), "--resume"],
-        capture_output=True, text=True, timeout=120, env=env,
-    )  # fmt: skip
-    assert res.returncode == 2 and "damaged checkpoint" in res.stderr, res.stderr
-    with pytest.raises(tuning.JobError, match="^x64: the job asks for float64"):
-        with jax.enable_x64(False):
-            tuning.run_job(tuning.load_job(job_file), str(tmp_path / "lib"))
+def test_float32_job_flies_float32_in_an_x64_process(tmp_path):
+    """x64 = false (the default) pins float32 although conftest turns x64 on: every array
+    the job keeps is float32, and its J is a float32 evaluation of its gains."""
+    assert jax.config.jax_enable_x64 and jnp.result_type(float) == np.float64
+    job = tuning.load_job(_write(tmp_path, TINY))
+    assert not job.x64 and job.dtype == np.float32
+    out = str(tmp_path / "out")
+    summary = tuning.run_job(job, out, log=io.StringIO())
+    assert jax.config.jax_enable_x64  # the process's flag is left as it was
+    assert summary["dtype"] == "float32"
+    arrays = _float_arrays(out)
+    assert {"ga.population", "ga.fitness", "ga.best_x", "ga.mutation_scale"} <= set(arrays)
+    assert set(arrays.values()) == {np.dtype(np.float32)}, arrays
+    gains = json.loads(open(os.path.join(out, "best_gains.json")).read())
+    meta = _checkpoint.load_checkpoint(out)[0]
+    # a float64 run's gains and objectives would not all be float32 numbers
+    assert all(_is_float32(v) for v in gains.values())
+    assert all(_is_float32(r["best"]) and _is_float32(r["best_so_far"]) for r in meta["history"])
+    assert all(_is_float32(r["objective"]) for r in meta["refine"])
+    j = summary["objective_final"]
+    assert _is_float32(j) and _is_float32(summary["objective_ga"])
+
+    def evaluate_j(dtype):  # J of the kept gains by hand: evaluate + flight_cost, mean
+        g = jq.Gains(**{k: jnp.asarray(v, dtype) for k, v in gains.items()})
+        winds = jq.wind_batch(job.mean_speeds, job.train_seeds, job.direction, job.turbulence)
+        costs = jq.evaluate(g, job.config.replace(law=1), winds)
+        assert costs.ise.dtype == dtype
+        return float(_objective.flight_cost(costs, job).mean())
+
+    with jax.enable_x64(False):  # a float32 process's evaluation
+        j32 = evaluate_j(np.float32)
+    j64 = evaluate_j(np.float64)
+    assert abs(j - j32) <= 2 * np.spacing(np.float32(j32))  # float32 rounding of the mean
+    assert not _is_float32(j64) and j != j64
+    # the public objective honours the job's dtype too, called from this x64 process
+    single, population = tuning.make_objective(job)
+    genome = np.log(np.asarray([gains[n] for n in job.tune], np.float32))
+    assert single(genome).dtype == np.float32
+    assert float(single(genome)) == pytest.approx(j32, rel=1e-6)
+    fit, _ = population(np.stack([genome] * job.ga.pop_size))
+    assert fit.dtype == np.float32
+
+
+@pytest.mark.slow
+def test_x64_job_flies_float64_in_a_float32_process(tmp_path):
+    """x64 = true runs in float64 although the process has x64 off, in a scoped
+    jax.enable_x64 that leaves the process's flag as it was."""
+    text = "x64 = true\n" + TINY.replace("generations = 2", "generations = 1")
+    job = tuning.load_job(_write(tmp_path, text.replace("steps = 2", "steps = 1")))
+    assert job.dtype == np.float64
+    out = str(tmp_path / "out")
+    with jax.enable_x64(False):
+        summary = tuning.run_job(job, out, log=io.StringIO())
+        assert not jax.config.jax_enable_x64 and jnp.result_type(float) == np.float32
+    assert summary["dtype"] == "float64"
+    arrays = _float_arrays(out)
+    assert "ga.population" in arrays and "ga.best_x" in arrays
+    assert set(arrays.values()) == {np.dtype(np.float64)}, arrays
+    gains = json.loads(open(os.path.join(out, "best_gains.json")).read())
+    assert not all(_is_float32(gains[n]) for n in job.tune)
 
 
 @pytest.mark.slow

@@ -55,7 +55,7 @@ def _job(tmp_path, text, name="job.toml"):
 
 
 def _genome(job):
-    return tuning.gains_to_genome(jq.Gains.paper(), job.tune).astype(jnp.result_type(float))
+    return tuning.gains_to_genome(jq.Gains.paper(), job.tune).astype(job.dtype)
 
 
 # --------------------------------------------------------------------------- job files
@@ -207,7 +207,7 @@ def test_bad_paths_cli_one_line_exit_2(tmp_path, capsys, text, key):
 
 @pytest.mark.slow
 def test_objective_is_the_mean_over_paths_laws_winds_and_path_major_plants(tmp_path):
-    text = 'laws = "both"\npaths = ["figure8", "city"]\n' + BASE + CITY + RANDOMIZE
+    text = 'x64 = true\nlaws = "both"\npaths = ["figure8", "city"]\n' + BASE + CITY + RANDOMIZE
     job = _job(tmp_path, text)
     single, population = tuning.make_objective(job)
     genome = _genome(job)
@@ -254,7 +254,7 @@ def _old_objective(job):
 
     winds = jq.wind_batch(job.mean_speeds, job.train_seeds, job.direction, job.turbulence)
     configs = [job.config.replace(law=law) for law in job.laws]
-    dtype = jnp.result_type(float)
+    dtype = job.dtype
     draws = tuning.plant_draws(job, int(winds.speed.shape[0]), dtype)
     phys = None
     if draws is not None:
@@ -270,8 +270,9 @@ def _old_objective(job):
 
 @pytest.mark.slow
 def test_one_path_gives_exactly_the_old_objective(tmp_path):
-    job = _job(tmp_path, "laws = 1\n" + BASE + RANDOMIZE)
-    explicit = _job(tmp_path, 'laws = 1\npaths = ["helix"]\n' + BASE + RANDOMIZE, "two.toml")
+    job = _job(tmp_path, "x64 = true\nlaws = 1\n" + BASE + RANDOMIZE)
+    text = 'x64 = true\nlaws = 1\npaths = ["helix"]\n' + BASE + RANDOMIZE
+    explicit = _job(tmp_path, text, "two.toml")
     assert job.paths == explicit.paths == ("helix",)
     genome = _genome(job) + 0.05  # not the paper's gains exactly
     single, _ = tuning.make_objective(job)
@@ -374,7 +375,8 @@ def test_heldout_json_and_report_have_one_block_per_heldout_path(default_run):
 
     job = tuning.load_job(str(cwd / "paths2.toml"))
     config = jq.Config(duration=0.5, dt=0.01, path=jq.waypoint_path(CITY_TIMES, CITY_POINTS))
-    want = evaluate_table(jq.Gains.paper(), config, (1,), (0.0, 5.0), (50,), 0.2, job.direction)
+    with jax.enable_x64(False):  # the job's float32 (x64 = false), not this process's float64
+        want = evaluate_table(jq.Gains.paper(), config, (1,), (0.0, 5.0), (50,), 0.2, job.direction)
     assert json.loads(json.dumps(want)) == city["paper"]
 
     summary = json.loads((folder / "summary.json").read_text())

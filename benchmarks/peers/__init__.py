@@ -12,6 +12,10 @@ tests compare them with it). What they implement, and what they share, is in
 - :func:`scipy_solve_ivp_ise` (:mod:`.scipy_ivp`): one flight by ``solve_ivp``.
 
 Each ``*_evaluate`` returns ``{"ise", "ise_planar", "ise_heading", "diverged"}`` arrays.
+
+The JAX peers are optional and not imported here: :mod:`.diffrax_loop` (diffrax on
+jaxquad's own field) and :mod:`.crazyflow_loop` (crazyflow's Mellinger cascade), timed by
+``python -m benchmarks.jax_peers``.
 """
 
 from benchmarks.peers._common import (

@@ -14,8 +14,13 @@ then each T_c clipped to [0, T_max]. Each rotor follows its command with a first
 lag T_dot = (T_c - T) / tau_m. The rotor limit belongs to the nominal vehicle:
 T_max = thrust_to_weight * m g / 4 with the Config's mass.
 
-The delay line holds the sampled demand for ``delay / dt`` steps: a ring buffer of that
-many demands in the scan carry, starting full of u_c(x(0)).
+The delay line (docs/model.md §14) holds the sampled demands of the last n_max + 1 steps
+(n_max = ``config.delay / dt``, the longest delay the loop may fly), the current one
+included: a ring buffer in the scan carry, starting full of u_c(x(0)). Step k writes its
+demand at row k mod (n_max + 1) and reads the demand of step k - n_d at row
+(k - n_d) mod (n_max + 1), so the delay n_d in [0, n_max] may be a traced integer (one
+compiled loop flies every delay up to n_max). Without a delay (n_max = 0) there is no
+buffer: the demand passes straight through.
 """
 
 from __future__ import annotations
@@ -108,19 +113,27 @@ def motor_lag(thrusts, commands, config):
     return (commands - thrusts) / config.motor_time_constant
 
 
-def delay_init(u0, steps: int):
-    """The delay line's ring buffer (steps, 4), full of the first demand u0."""
-    return jnp.broadcast_to(u0, (steps, *jnp.shape(u0)))
+def delay_rows(max_steps: int) -> int:
+    """Rows of the delay line that flies every delay of 0..``max_steps`` steps:
+    ``max_steps + 1`` (the current demand and the ``max_steps`` before it), 0 without a
+    delay (docs/model.md §14)."""
+    return max_steps + 1 if max_steps > 0 else 0
 
 
-def delay_push(buffer, k, u):
-    """At step k, store demand u and return (the demand of step k - steps, new buffer).
+def delay_init(u0, rows: int):
+    """The delay line's ring buffer (rows, 4), full of the first demand u0."""
+    return jnp.broadcast_to(u0, (rows, *jnp.shape(u0)))
 
-    With an empty buffer (no delay) the demand passes straight through; before step
-    ``steps`` the output is the buffer's initial content u_c(x(0)).
+
+def delay_push(buffer, k, u, steps):
+    """At step k, store demand u and return (the demand of step k - ``steps``, new buffer).
+
+    ``steps``: the delay n_d in steps, a Python int or a traced integer in
+    [0, rows - 1]. With an empty buffer (no delay line) the demand passes straight
+    through; before step n_d the output is the buffer's initial content u_c(x(0)).
     """
-    steps = buffer.shape[0]
-    if steps == 0:
+    rows = buffer.shape[0]
+    if rows == 0:
         return u, buffer
-    i = k % steps
-    return buffer[i], buffer.at[i].set(u)
+    buffer = buffer.at[k % rows].set(u)
+    return buffer[(k - steps) % rows], buffer

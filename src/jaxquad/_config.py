@@ -128,7 +128,9 @@ class Config:
     ``actuators`` ("ideal" default, "rotors": X mixer, thrust limits, motor lag, with
     ``arm_length`` [m], ``thrust_to_weight``, ``yaw_moment_ratio`` [m] and
     ``motor_time_constant`` [s]), ``control`` ("continuous" default, "sampled": zero-order
-    hold at 1/dt) and ``delay`` [s] (a multiple of dt, sampled control only),
+    hold at 1/dt) and ``delay`` [s] (a multiple of dt, sampled control only; it also
+    sizes the delay line, so ``rollout``/``evaluate`` may fly any delay up to it, a
+    traced index, docs/model.md §14),
     ``mass_scale`` and ``drag_scale`` (the plant's mass/inertias and drag relative to the
     nominal vehicle the controller knows), ``altitude_ki`` [1/s^3] (altitude integral).
 
@@ -323,7 +325,8 @@ class Config:
 
     @property
     def delay_steps(self) -> int:
-        """The control delay in grid steps, delay / dt."""
+        """The control delay in grid steps, delay / dt: the longest delay the delay line
+        holds (docs/model.md §14)."""
         return round(self.delay / self.dt)
 
     @property

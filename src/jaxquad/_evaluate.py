@@ -1,7 +1,8 @@
 """Batched evaluation (docs/model.md §10): the costs of a batch of winds (and optionally
-of gain sets and plants), ``vmap``-ed at this edge over the unbatched scan of
-:mod:`jaxquad._rollout`, sharded across devices with ``shard_map`` and flown in chunks of
-at most ``CHUNK`` flights per device."""
+of gain sets, plants and control delays), ``vmap``-ed at this edge over the unbatched scan
+of :mod:`jaxquad._rollout`, sharded across devices with ``shard_map`` and flown in chunks
+of at most ``CHUNK`` flights per device. The per-flight arguments (the plant and the delay
+in steps) travel together as one pytree, batched or not."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from jax.sharding import AxisType, PartitionSpec
 from jaxquad._config import Config, Physical
 from jaxquad._cost import Costs
 from jaxquad._gains import Gains
-from jaxquad._rollout import _check_inputs, _check_plant, _dtype_of, _simulate
+from jaxquad._rollout import _check_inputs, _check_plant, _delay_steps, _dtype_of, _simulate
 from jaxquad._wind import Wind
 
 
@@ -61,10 +62,12 @@ def _chunked(over_winds, chunk: int, plant_axis):
 
 @functools.partial(jax.jit, static_argnames="chunk")
 def _evaluate_jit(gains, config, winds, nominal, plant, chunk=CHUNK):
-    plant_axis = 0 if jnp.ndim(plant.mass) > 0 else None
+    """``plant``: the per-flight pytree (Physical, delay in steps or None), leaves all
+    scalars or all with the flat wind axis."""
+    plant_axis = 0 if jnp.ndim(plant[0].mass) > 0 else None
 
     def one(g, w, p):
-        return _simulate(g, config, w, nominal, p, record=False)[0]
+        return _simulate(g, config, w, nominal, p[0], False, p[1])[0]
 
     def over_winds(gains, winds, plant):
         each = jax.vmap(one, in_axes=(None, 0, plant_axis))
@@ -99,7 +102,13 @@ def _pad_to_devices(tree, n):
 
 
 def evaluate(
-    gains: Gains, config: Config, winds: Wind, phys: Physical | None = None, *, chunk: int = CHUNK
+    gains: Gains,
+    config: Config,
+    winds: Wind,
+    phys: Physical | None = None,
+    *,
+    delay=None,
+    chunk: int = CHUNK,
 ) -> Costs:
     """Costs of every flight of a batch, without time series.
 
@@ -108,7 +117,11 @@ def evaluate(
     axes G (every gain set flies every wind, with the same gusts). ``phys``: the plant,
     scalar leaves (one plant for every flight) or leaves of shape L (one plant per
     flight, e.g. from :func:`jaxquad.scaled_physical`); the controller always uses the
-    Config's nominal vehicle (docs/model.md §15). Returns :class:`Costs` with leading
+    Config's nominal vehicle (docs/model.md §15). ``delay`` [s]: the control delay flown
+    instead of ``config.delay``, a scalar or one per flight (shape L), each a whole
+    multiple of dt in [0, ``config.delay``]: the Config's delay sizes the delay line, and
+    every delay up to it flies the same compiled loop (docs/model.md §14). Returns
+    :class:`Costs` with leading
     axes G + L. Differentiable in the gains; safe under ``vmap`` and ``grad`` (the input
     checks skip traced values). With more than one device the wind batch is sharded
     across ``jax.devices()`` automatically; each device flies its share in passes of at
@@ -118,6 +131,11 @@ def evaluate(
     dtype = _dtype_of(gains)
     plant = config.plant_physical(phys, dtype)
     batched = _check_plant(plant, wshape)
+    steps, batched_delay = _delay_steps(delay, config, wshape)
+    if batched or batched_delay:  # one per-flight axis for the plant and the delay
+        plant = jax.tree.map(lambda a: jnp.broadcast_to(a, wshape), plant)
+        steps = None if steps is None else jnp.broadcast_to(steps, wshape)
+        batched = True
 
     def flat(a):
         return jnp.reshape(a, (-1, *jnp.shape(a)[len(wshape) :]))
@@ -125,10 +143,11 @@ def evaluate(
     flat_w = jax.tree.map(flat, winds)
     n_w = jnp.shape(flat_w.speed)[0]
     flat_w = _pad_to_devices(flat_w, n_w)
+    per_flight = (plant, steps)
     if batched:
-        plant = _pad_to_devices(jax.tree.map(flat, plant), n_w)
+        per_flight = _pad_to_devices(jax.tree.map(flat, per_flight), n_w)
     flat_g = gains if gshape == () else jax.tree.map(lambda a: jnp.reshape(a, (-1,)), gains)
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"evaluate: chunk must be a positive integer, got {chunk!r}")
-    costs = _evaluate_jit(flat_g, config, flat_w, config.physical(dtype), plant, chunk=chunk)
+    costs = _evaluate_jit(flat_g, config, flat_w, config.physical(dtype), per_flight, chunk=chunk)
     return jax.tree.map(lambda a: jnp.reshape(a[..., :n_w], (*gshape, *wshape)), costs)

@@ -7,6 +7,12 @@ per ``Config`` (a static pytree), shape and dtype, and differentiable in the gai
 noise block of the scan is wrapped in ``jax.checkpoint`` so reverse-mode memory stays
 bounded (one carry per block, the block's steps recomputed in the backward pass).
 
+The control delay (docs/model.md §14) is read from the delay line at a traced index: the
+line holds ``config.delay / dt`` + 1 demands (the longest delay the loop may fly) and the
+delay flown, ``config.delay`` unless the caller passes ``delay``, is an integer argument of
+the compiled loop, so one compile flies every delay up to the Config's (``vmap``-able, one
+per flight, as the plant).
+
 The reference path is sampled once on the grid t_k and the half steps t_k + dt/2 (it is
 the same for every flight of a batch); the gusts are drawn step by step inside the scan
 (:mod:`jaxquad._wind`), so no (B, N, 3) wind array is ever stored. The computation runs
@@ -21,8 +27,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from jaxquad._actuators import delay_init, delay_push, effort_integrand, saturated
+from jaxquad._actuators import delay_init, delay_push, delay_rows, effort_integrand, saturated
 from jaxquad._closed_loop import actuator_input, block_field, control_demand, split, start_state
 from jaxquad._config import Config, Physical
 from jaxquad._cost import final_costs, is_healthy, stats_init, stats_update
@@ -98,11 +105,12 @@ def _cast(tree, dtype):
     return type(tree)(*(jnp.asarray(v, dtype) for v in tree))
 
 
-def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
+def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, delay):
     """The scan's step, and the two pieces the final sample reuses: the closed-loop field
     ``f`` and the sampled ``actuation``. Unbatched. The carried state is the loop's
     :class:`~jaxquad._closed_loop.Blocks`: RK4 combines them block by block, so the hot
-    loop never splits or joins a flat state vector."""
+    loop never splits or joins a flat state vector. ``delay``: the control delay in steps
+    (an int, or a traced integer within the delay line)."""
     n, dt = config.n_steps, config.dt
     sampled = config.control == "sampled"
 
@@ -118,7 +126,7 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record):
         if not sampled:
             return None, None, buf
         u_k = control_demand(x, r, w, gains, nominal, delta0, config)
-        u_mix, buf = delay_push(buf, k, u_k)
+        u_mix, buf = delay_push(buf, k, u_k, delay)
         return u_k, u_mix, buf
 
     def step(carry, inp):
@@ -175,14 +183,23 @@ def _scan_inputs(at, ref_half, n):
     return (xs[0].at[-1, NOISE_BLOCK - pad :].set(n) if pad else xs[0], *xs[1:])
 
 
-def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physical, record):
+def _simulate(
+    gains, config: Config, wind: Wind, nominal: Physical, plant: Physical, record, delay=None
+):
     """The scan. Returns (costs, diverged_step, outputs or None). Unbatched.
 
-    ``nominal``: the vehicle the controller knows; ``plant``: the one flown."""
+    ``nominal``: the vehicle the controller knows; ``plant``: the one flown; ``delay``:
+    the control delay in steps, an integer array (traced: one compile for every delay,
+    clipped to the delay line's [0, ``config.delay_steps``]; :func:`_delay_steps` checks
+    concrete values) or None for ``config.delay_steps`` (docs/model.md §14)."""
     dtype = _dtype_of(gains)
     gains, nominal, plant = _cast(gains, dtype), _cast(nominal, dtype), _cast(plant, dtype)
     n = config.n_steps
     sampled = config.control == "sampled"
+    if delay is None:
+        delay = config.delay_steps
+    else:
+        delay = jnp.clip(delay, 0, config.delay_steps)
     refs = reference_grid(config, dtype)
     at = lambda sl: jax.tree.map(lambda a: a[sl], refs)  # noqa: E731
     ref_full, ref_half = at(slice(0, None, 2)), at(slice(1, None, 2))
@@ -190,7 +207,7 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     g0 = gust_initial(gp)
     x0, delta0 = start_state(at(0), gp.mean + g0, gains, config, dtype, plant)
     x0 = split(x0, config)
-    step, f, actuation = _step_function(gains, config, nominal, plant, delta0, gp, record)
+    step, f, actuation = _step_function(gains, config, nominal, plant, delta0, gp, record, delay)
 
     # reverse mode keeps one carry per noise block and recomputes the block's steps in
     # its backward pass (docs/model.md §10): per block, not per step, is faster and smaller
@@ -203,7 +220,7 @@ def _simulate(gains, config: Config, wind: Wind, nominal: Physical, plant: Physi
     buf0 = None
     if sampled:
         u_0 = control_demand(x0, at(0), gp.mean + g0, gains, nominal, delta0, config)
-        buf0 = delay_init(u_0, config.delay_steps)
+        buf0 = delay_init(u_0, delay_rows(config.delay_steps))
     att0 = kinematics(x0.vehicle, gp.mean + g0, config).att
     carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1), buf0, stats_init(att0[0], att0[1]))
     (xn, gn, dead, dead_at, buf_n, stats), outs = jax.lax.scan(
@@ -251,8 +268,8 @@ def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
 
 
 @jax.jit
-def _rollout_jit(gains, config, wind, nominal, plant):
-    costs, dead_at, outs = _simulate(gains, config, wind, nominal, plant, record=True)
+def _rollout_jit(gains, config, wind, nominal, plant, delay):
+    costs, dead_at, outs = _simulate(gains, config, wind, nominal, plant, True, delay)
     return _trajectory(config, costs, dead_at, outs, _dtype_of(gains))
 
 
@@ -284,12 +301,57 @@ def _check_plant(plant: Physical, wshape) -> bool:
     )
 
 
-def rollout(gains: Gains, config: Config, wind: Wind | None = None, phys: Physical | None = None):
+def _delay_steps(delay, config: Config, wshape):
+    """The control delay ``delay`` [s] of :func:`rollout` / :func:`jaxquad.evaluate` in grid
+    steps (int32), and whether it is batched; (None, False) for ``delay=None`` (the
+    Config's own). A scalar (every flight) or the wind batch's shape (one per flight);
+    concrete values must be whole multiples of dt in [0, ``config.delay``], the delay
+    line's length (docs/model.md §14). Traced values are rounded to whole steps here and
+    clipped to the line in the loop."""
+    if delay is None:
+        return None, False
+    shape = jnp.shape(delay)
+    if shape != () and shape != tuple(wshape):
+        raise ValueError(
+            f"delay: must be a scalar or have the wind batch's shape {tuple(wshape)}, got "
+            f"shape {shape}"
+        )
+    if isinstance(delay, jax.core.Tracer):
+        return jnp.round(delay / config.dt).astype(jnp.int32), shape != ()
+    d = np.asarray(delay, dtype=float)
+    steps = d / config.dt
+    whole = np.round(steps)
+    bad = ~np.isfinite(steps) | (np.abs(steps - whole) > 1e-9 * np.maximum(1.0, np.abs(steps)))
+    if bad.any():
+        raise ValueError(
+            f"delay: must be a whole multiple of dt = {config.dt} s, got {d[bad].flat[0]} s"
+        )
+    out = (whole < 0) | (whole > config.delay_steps)
+    if out.any():
+        raise ValueError(
+            f"delay: accepted range [0, config.delay] = [0, {config.delay}] s (the delay "
+            f"line holds config.delay / dt = {config.delay_steps} steps; set config.delay to "
+            f"the longest delay to fly), got {d[out].flat[0]} s"
+        )
+    return jnp.asarray(whole, jnp.int32), shape != ()
+
+
+def rollout(
+    gains: Gains,
+    config: Config,
+    wind: Wind | None = None,
+    phys: Physical | None = None,
+    *,
+    delay=None,
+):
     """Fly one flight: scalar ``gains``, one unbatched ``wind`` (default: calm air).
 
     Returns a :class:`Trajectory` (time series and costs). ``phys`` replaces the plant's
     constants (default: the Config's; ``mass_scale``/``drag_scale`` apply on top); the
-    controller always uses the Config's nominal vehicle (docs/model.md §15).
+    controller always uses the Config's nominal vehicle (docs/model.md §15). ``delay``
+    [s]: the control delay flown instead of ``config.delay``, a whole multiple of dt in
+    [0, ``config.delay``] (the Config's delay sizes the delay line; every delay up to it
+    flies the same compiled loop, docs/model.md §14).
     """
     wind = Wind.calm() if wind is None else wind
     gshape, wshape = _check_inputs(gains, config, wind)
@@ -301,4 +363,5 @@ def rollout(gains: Gains, config: Config, wind: Wind | None = None, phys: Physic
     dtype = _dtype_of(gains)
     plant = config.plant_physical(phys, dtype)
     _check_plant(plant, ())
-    return _rollout_jit(gains, config, wind, config.physical(dtype), plant)
+    steps, _ = _delay_steps(delay, config, ())
+    return _rollout_jit(gains, config, wind, config.physical(dtype), plant, steps)

@@ -163,23 +163,28 @@ def panels_figure(panels, title, path, caption=None, paths=None, size=None, colu
     _finish(fig, path, caption)
 
 
-def convergence_figure(history, refine, path, title, ylabel, reference=None, caption=None):
-    """A tuning job's convergence: GA best / median / best-so-far per generation (rows of
-    ``history.csv``), then the refinement steps (rows of ``refine.csv``), log scale.
-    ``reference``: (label, J) drawn as a horizontal line; ``caption`` under the axes."""
+def convergence_figure(
+    history, refine, path, title, ylabel, reference=None, caption=None, search="GA"
+):
+    """A tuning job's convergence: the search's (``search``: "GA" or "CMA-ES") best /
+    median / best-so-far per generation (rows of ``history.csv``), then the refinement
+    steps (rows of ``refine.csv``), log scale. ``reference``: (label, J) drawn as a
+    horizontal line; ``caption`` under the axes."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5))
     gens = [r["generation"] for r in history]
-    ax.plot(gens, [r["best"] for r in history], "o-", ms=3, label="GA: best of generation")
-    ax.plot(gens, [r["median"] for r in history], "s--", ms=3, label="GA: median of generation")
-    ax.plot(gens, [r["best_so_far"] for r in history], "k-", label="GA: best so far")
+    ax.plot(gens, [r["best"] for r in history], "o-", ms=3, label=f"{search}: best of generation")
+    ax.plot(
+        gens, [r["median"] for r in history], "s--", ms=3, label=f"{search}: median of generation"
+    )
+    ax.plot(gens, [r["best_so_far"] for r in history], "k-", label=f"{search}: best so far")
     if refine:
         steps = [len(gens) + r["step"] + 1 for r in refine]
         ax.plot(steps, [r["objective"] for r in refine], "r.-", label="refinement (Adam)")
     if reference is not None:
         ax.axhline(reference[1], color="gray", ls=":", label=reference[0])
     ax.set_yscale("log")
-    ax.set_xlabel("GA generation, then gradient-refinement step")
+    ax.set_xlabel(f"{search} generation, then gradient-refinement step")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)

@@ -4,12 +4,14 @@ Per law:
 
 * **delay margin** [s]: the largest d on the grid 0, 5, 10, ..., 100 ms such that no
   flight of the wind batch diverges at d or at any smaller grid delay, flown with
-  ``control = "sampled"`` (forced) and ``delay = d``. ``delay`` is a static Config field,
-  so each grid delay is one compile: the grid is walked upward and the walk stops at the
-  first delay where some flight diverges. ``None`` means that flights diverge already at
-  d = 0 (sampled control without delay): there is no margin. A margin equal to the top of
-  the walked grid (100 ms unless ``max_delay`` says otherwise) means that no flight
-  diverged on the whole grid: the true margin is at least that.
+  ``control = "sampled"`` (forced) and delay d. The whole grid flies one compiled loop:
+  the Config's delay set to the grid's top sizes the delay line, and each grid delay is
+  the loop's traced delay argument (``jaxquad.evaluate(..., delay=d)``, docs/model.md
+  §14). The grid is walked upward, one evaluation of the wind batch per delay, and the
+  walk stops at the first delay where some flight diverges. ``None`` means that flights
+  diverge already at d = 0 (sampled control without delay): there is no margin. A margin
+  equal to the top of the walked grid (100 ms unless ``max_delay`` says otherwise) means
+  that no flight diverged on the whole grid: the true margin is at least that.
 * **corners**: the plant's mass (and inertias) x 0.8 or 1.2 and drag x 0.6 or 1.6, the
   controller keeping the nominal values (model mismatch, docs/model.md §15), each with the
   ISE mean over the flights that flew, the count of diverged flights, the peak pitch and
@@ -20,7 +22,15 @@ The library functions raise ``ValueError`` on bad input and print nothing. Evalu
 :func:`jaxquad._summary.summarize` over the pooled flights. The corners fly the same
 compiled evaluation as the nominal plant: the scaled plant is passed as ``phys``
 (:func:`jaxquad.scaled_physical`), which is what ``Config.replace(mass_scale=...,
-drag_scale=...)`` flies.
+drag_scale=...)`` flies; :func:`assess` flies them on the delay walk's loop at the
+Config's delay when that loop holds it (sampled control), so one law is one compile.
+
+Each evaluation flies the wind batch alone, as ``evaluate(gains, Config with delay d,
+winds)`` does, and gives bitwise its costs (tests/test_delay_line.py). The grid is not
+folded into one larger batch: XLA:CPU's vectorised kernels give a flight's costs that
+differ in the last bits (float32 and float64 alike) with its place in the batch (a vector
+lane or the loop's remainder), so a larger batch would change the reported numbers; the
+walk's cost is one run of the wind batch per grid delay walked.
 """
 
 from __future__ import annotations
@@ -121,6 +131,12 @@ def delay_config(config, delay: float):
     return config.replace(control="sampled", delay=delay)
 
 
+def delay_line(config, max_delay: float = DELAY_MAX):
+    """The loop that flies every delay of :func:`delay_grid`: ``config`` with sampled
+    control and the delay line sized by the grid's top (docs/model.md §14)."""
+    return delay_config(config, delay_grid(config.dt, max_delay)[-1])
+
+
 def delay_margins(
     gains, config, winds, groups=None, max_delay: float = DELAY_MAX, known=None
 ) -> dict:
@@ -128,7 +144,8 @@ def delay_margins(
 
     ``groups``: {name: boolean mask over the flattened wind batch} (default: one group
     "all" of every flight). Walks :func:`delay_grid` upward, one :func:`jaxquad.evaluate`
-    per grid delay, and stops after the first delay at which every group has a diverged
+    per grid delay, all on one compiled loop (:func:`delay_line`, the delay a traced
+    argument), and stops after the first delay at which every group has a diverged
     flight. Returns ``{"delays_flown": [...], "max_delay": top of the grid, "groups":
     {name: {"delay_margin", "first_diverged_delay", "n_diverged", "n_flights"}}}``:
     ``delay_margin`` is the last grid delay before the group's first divergence (None if
@@ -141,16 +158,16 @@ def delay_margins(
     import jaxquad as jq
 
     grid = delay_grid(config.dt, max_delay)
+    line = delay_line(config, max_delay)
     n = _n_flights(winds)
     masks = _groups(groups, n)
     first = dict.fromkeys(masks)
     count = dict.fromkeys(masks, 0)
     flown = []
     for d in grid:
-        cfg = delay_config(config, d)
-        costs = (known or {}).get(cfg)
+        costs = (known or {}).get(delay_config(config, d))
         if costs is None:
-            costs = jq.evaluate(gains, cfg, winds)
+            costs = jq.evaluate(gains, line, winds, delay=d)  # bitwise delay_config's
         div = _flat(costs).diverged.astype(bool)
         flown.append(d)
         for name, m in masks.items():
@@ -185,22 +202,31 @@ def delay_margin(gains, config, winds, max_delay: float = DELAY_MAX) -> float | 
 # --------------------------------------------------------------------------- plant corners
 
 
-def corner_costs(gains, config, winds, nominal_costs=None) -> list:
+def corner_costs(gains, config, winds, nominal_costs=None, line=None) -> list:
     """[((mass_scale, drag_scale), Costs)] for the nominal plant (1, 1), then each of
     :data:`CORNERS`: one :func:`jaxquad.evaluate` per plant, all on the config's compiled
     loop (the scaled plant is passed as ``phys``; the controller keeps the nominal
-    values). ``nominal_costs``: ``evaluate(gains, config, winds)`` if already known."""
+    values). ``nominal_costs``: ``evaluate(gains, config, winds)`` if already known.
+    ``line``: a Config whose delay line holds ``config.delay`` (:func:`delay_line` of a
+    sampled ``config``), flown at ``delay=config.delay`` instead of ``config`` (the same
+    costs, bitwise, on the delay walk's compiled loop)."""
     import jaxquad as jq
     from jaxquad._rollout import _dtype_of
 
     _check_nominal_plant(config)
+    if line is not None and line != delay_config(config, line.delay):
+        raise ValueError(
+            "robustness.line: must be the config with sampled control and a longer delay "
+            f"line (delay >= {config.delay:g} s), e.g. delay_line(config)"
+        )
+    fly, kw = (config, {}) if line is None else (line, {"delay": config.delay})
     nominal = config.physical(_dtype_of(gains))  # what evaluate flies when phys is None
     if nominal_costs is None:
-        nominal_costs = jq.evaluate(gains, config, winds)
+        nominal_costs = jq.evaluate(gains, fly, winds, **kw)
     out = [((1.0, 1.0), nominal_costs)]
     for m, d in CORNERS:
         phys = jq.scaled_physical(nominal, m, d)
-        out.append(((m, d), jq.evaluate(gains, config, winds, phys=phys)))
+        out.append(((m, d), jq.evaluate(gains, fly, winds, phys=phys, **kw)))
     return out
 
 
@@ -240,9 +266,10 @@ def corner_rows(costs, law, mask=None) -> tuple[dict, list[dict]]:
     return rows[0], rows[1:]
 
 
-def corners(gains, config, winds) -> dict:
-    """{"nominal": row, "corners": [rows]} over every flight of ``winds``."""
-    nominal, rows = corner_rows(corner_costs(gains, config, winds), config.law)
+def corners(gains, config, winds, line=None) -> dict:
+    """{"nominal": row, "corners": [rows]} over every flight of ``winds`` (``line``: see
+    :func:`corner_costs`)."""
+    nominal, rows = corner_rows(corner_costs(gains, config, winds, line=line), config.law)
     return {"nominal": nominal, "corners": rows}
 
 
@@ -252,7 +279,9 @@ def corners(gains, config, winds) -> dict:
 def assess(gains, config, winds, laws=(1, 2), max_delay: float = DELAY_MAX, detail=False):
     """Per law (``config.replace(law=law)``): {"law", "delay_margin", "nominal",
     "corners"} over every flight of ``winds``; ``detail`` adds "delay_walk" (the result of
-    :func:`delay_margins`)."""
+    :func:`delay_margins`). With sampled control and a delay within the grid the corners
+    fly the delay walk's loop (one compile per law), and the walk reuses their nominal
+    flights at the Config's delay."""
     laws = tuple(laws)
     if not laws or any(law not in (1, 2) for law in laws):
         raise ValueError(f"robustness.laws: accepted 1 and/or 2, got {list(laws)}")
@@ -260,9 +289,14 @@ def assess(gains, config, winds, laws=(1, 2), max_delay: float = DELAY_MAX, deta
     report = []
     for law in laws:
         cfg = config.replace(law=law)
-        walk = delay_margins(gains, cfg, winds, None, max_delay)
+        line = delay_line(cfg, max_delay)
+        joint = cfg.control == "sampled" and cfg.delay <= line.delay
+        corner = corner_costs(gains, cfg, winds, line=line if joint else None)
+        known = {cfg: corner[0][1]} if joint else None  # cfg is its own delay_config
+        walk = delay_margins(gains, cfg, winds, None, max_delay, known=known)
         entry = {"law": law, "delay_margin": walk["groups"]["all"]["delay_margin"]}
-        entry.update(corners(gains, cfg, winds))
+        nominal, rows = corner_rows(corner, law)
+        entry.update({"nominal": nominal, "corners": rows})
         if detail:
             entry["delay_walk"] = walk
         report.append(entry)

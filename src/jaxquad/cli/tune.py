@@ -1,5 +1,5 @@
-"""``jaxquad tune``: run a tuning job (GA, then optax refinement through the simulator),
-then print the tuned gains and the held-out table."""
+"""``jaxquad tune``: run a tuning job (a search, the GA or CMA-ES, then optax refinement
+through the simulator), then print the tuned gains and the held-out table."""
 
 from __future__ import annotations
 
@@ -10,13 +10,14 @@ DEFAULT_OUT = "runs"  # jaxquad tune JOB writes into runs/<job name>/ (git-ignor
 
 
 def register(sub) -> None:
-    from jaxquad.tuning import bundled_jobs
+    from jaxquad.tuning import SEARCHES, bundled_jobs
 
     t = sub.add_parser(
-        "tune", help="run a tuning job (GA + optax refinement)",
-        description="Run a tuning job: a GA over the training winds, Adam refinement through "
-        "the differentiable rollout, held-out evaluation against the paper's gains. Progress "
-        "and notes go to stderr; the tuned gains and the held-out table to stdout.",
+        "tune", help="run a tuning job (GA or CMA-ES search + optax refinement)",
+        description="Run a tuning job: a search (the GA or CMA-ES, as the job's [search] "
+        "method says) over the training winds, Adam refinement through the differentiable "
+        "rollout, held-out evaluation against the paper's gains. Progress and notes go to "
+        "stderr; the tuned gains and the held-out table to stdout.",
     )  # fmt: skip
     t.add_argument("job", help=f"a TOML file or a bundled job name ({', '.join(bundled_jobs())})")
     t.add_argument(
@@ -28,23 +29,29 @@ def register(sub) -> None:
         "--resume", action="store_true",
         help="continue from the folder's checkpoint (starts afresh when there is none)",
     )  # fmt: skip
+    t.add_argument(
+        "--search", choices=SEARCHES, metavar="|".join(SEARCHES),
+        help="the search method, over the job's [search] method (default: the job's)",
+    )  # fmt: skip
+    t.add_argument(
+        "--search-seed", type=int, metavar="S",
+        help="the search's seed, over the job's [search] seed (default: the job's; the "
+        "training plants keep the job's seed, so every search seed flies the same batch)",
+    )  # fmt: skip
     t.set_defaults(func=run)
 
 
 def run(args) -> None:
-    import jax
-
     from jaxquad import tuning
 
-    job = tuning.find_job(args.job)
-    if job.x64:  # the command, not the library, switches x64 on
-        jax.config.update("jax_enable_x64", True)
+    job = tuning.find_job(args.job)  # it runs in its own dtype (x64 = true: float64)
+    job = tuning.with_search(job, args.search, args.search_seed)
     out = args.out or os.path.join(DEFAULT_OUT, job.name)
     t0 = time.perf_counter()
     summary = tuning.run_job(job, out, resume=args.resume)
     print(tuning.report(out))
     print(
-        f"{job.name}: J ga {summary['objective_ga']:.6g}, "
+        f"{job.name}: J {job.search} {summary['objective_ga']:.6g}, "
         f"refined {summary['objective_refined']:.6g}, kept {summary['kept']}; "
         f"{time.perf_counter() - t0:.1f} s; outputs in {out}"
     )

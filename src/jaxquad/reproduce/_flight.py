@@ -23,7 +23,8 @@ and 2, with ``peak_pitch_max``, ``peak_roll_max`` (0 on the nonholonomic plant),
   and at W = 10 m/s (docs/model.md §21: W = 10 is the edge of the envelope).
 
 Every evaluation of one law and plant shares one compiled loop (the corners pass the
-scaled plant as ``phys``), except one compile per grid delay of the delay walk.
+scaled plant as ``phys``), and the delay walk adds one compile for its whole grid (the
+delay a traced argument of the loop, docs/model.md §14, §20).
 ``--quick`` flies :data:`QUICK_DURATION` s and walks the delay grid only up to
 :data:`QUICK_MAX_DELAY`.
 """

@@ -2,7 +2,8 @@
 ``refine.csv``, ``summary.json``; docs/model.md §12), run when they are missing.
 
 Folders are relative to the working directory; the job files are the bundled ones
-(:func:`jaxquad.tuning.find_job`). A job runs in the current precision.
+(:func:`jaxquad.tuning.find_job`). A job runs in its own dtype (its ``x64``, docs/model.md
+§19), whatever the process's: the paper job in float32 under ``reproduce``'s float64.
 """
 
 from __future__ import annotations

@@ -5,15 +5,19 @@ A *job* is a TOML file (``tuning/*.toml``, installed as the package data ``jaxqu
 the scenario and ``[config]`` fields, the training and held-out reference paths
 (``paths``, ``heldout_paths``: built-in names or ``[waypoints.NAME]`` tables; default the
 config's one path), the training and held-out winds (mean speeds x gust seeds), optional
-``[objective]`` weights and ``[randomize]`` plant ranges, and the GA and refinement
-settings. Its objective J(gains) is the mean flight cost (ISE, eq. 42, plus the optional
-terms; a diverged flight costs the divergence penalty ``config.penalty``) over the
-training flights (paths x winds, path-major) and the laws. The genome is the log of the
-tuned gains; every individual flies the same gusts and plants (common random numbers).
+``[objective]`` weights and ``[randomize]`` plant ranges, the search (``[search]``:
+the GA or CMA-ES) and the GA and refinement settings. Its objective J(gains) is the mean
+flight cost (ISE, eq. 42, plus the optional terms; a diverged flight costs the divergence
+penalty ``config.penalty``) over the training flights (paths x winds, path-major) and the
+laws. The genome is the log of the tuned gains; every individual flies the same gusts and
+plants (common random numbers).
 
-A run goes through phases ga -> refine -> heldout -> done: a genetic algorithm
-(``jaxquad._ga``), then Adam (optax) through the differentiable rollout, then held-out
-evaluation of the kept gains against the paper's on every held-out path. It checkpoints
+A run goes through phases search -> refine -> heldout -> done: a search, the genetic
+algorithm (``jaxquad._ga``, phase "ga") or CMA-ES (the ``cmaes`` package through
+``jaxquad._cmaes``, phase "cmaes"), then Adam (optax) through the differentiable rollout,
+then held-out evaluation of the kept gains against the paper's on every held-out path. A
+job runs in its own dtype (float32 unless ``x64 = true``), whatever the process's default
+(``Job.precision``; docs/model.md §19). It checkpoints
 atomically, so ``run_job(..., resume=True)`` after a kill gives bitwise the results of an
 uninterrupted run, and it locks its folder (``<out>/.lock``) while it runs.
 
@@ -24,20 +28,24 @@ convergence.png (with matplotlib), timings.json (seconds, not committed) and
 checkpoint.npz; :func:`report` formats the first three for a reader.
 
 Modules: ``_job`` (schema, :class:`Job`), ``_values`` (its value checks), ``_job_paths``
-(its reference paths), ``_genome``, ``_objective``, ``_checkpoint``, ``_lock``, ``_log``,
-``_run`` (phases), ``_finish`` (held-out, files, plot), ``_report``.
+(its reference paths), ``_genome``, ``_objective``, ``_search`` (the two searches),
+``_checkpoint``, ``_lock``, ``_log``, ``_run`` (phases), ``_finish`` (held-out, files,
+plot), ``_report``; ``compare`` (``python -m jaxquad.tuning.compare``: GA vs CMA-ES on the
+bundled jobs).
 """
 
 from jaxquad.tuning._checkpoint import RefineState
 from jaxquad.tuning._genome import LAW_GAINS, gains_to_genome, genome_to_gains
 from jaxquad.tuning._job import (
     DEFAULT_BOUNDS,
+    SEARCHES,
     Job,
     JobError,
     bundled_jobs,
     find_job,
     load_job,
     parse_job,
+    with_search,
 )
 from jaxquad.tuning._objective import (
     flight_cost,
@@ -54,6 +62,7 @@ __all__ = [
     "Job",
     "JobError",
     "RefineState",
+    "SEARCHES",
     "bundled_jobs",
     "find_job",
     "flight_cost",
@@ -66,4 +75,5 @@ __all__ = [
     "plant_draws",
     "report",
     "run_job",
+    "with_search",
 ]

@@ -1,8 +1,9 @@
 """The job's checkpoint, ``<out>/checkpoint.npz``: where a killed job resumes from.
 
-One ``.npz`` holds ``meta`` (JSON: the job's source hash, its phase, the history and
-refinement rows so far, their timings) and every array of the GA state and, during the
-refinement, of :class:`RefineState`, each under its field path (``ga.best_x``,
+One ``.npz`` holds ``meta`` (JSON: the job's source hash, its search settings, its phase,
+the history and refinement rows so far, their timings) and every array of the search
+state (the GA's under ``ga.``, CMA-ES's under ``cmaes.``) and, during the refinement, of
+:class:`RefineState`, each under its field path (``ga.best_x``, ``cmaes.cov``,
 ``refine.opt_state[1][0].mu``, ...). It is written through :func:`jaxquad._io.atomic_write`,
 so a reader sees the old checkpoint or the new one. A checkpoint that cannot be read back
 whole is a :class:`JobError` naming the file.
@@ -55,8 +56,10 @@ def named_arrays(prefix: str, tree) -> dict:
     return {prefix + jax.tree_util.keystr(p): np.asarray(v) for p, v in leaves}
 
 
-def restore(out, arrays: dict, prefix: str, template):
-    """The pytree shaped like ``template`` whose leaves are ``arrays[prefix + path]``."""
+def restore(out, arrays: dict, prefix: str, template, to_array=jnp.asarray):
+    """The pytree shaped like ``template`` whose leaves are ``to_array(arrays[prefix +
+    path])`` (JAX arrays; ``np.asarray`` keeps a host state's NumPy arrays, float64
+    included, whatever the precision)."""
     paths, tree = jax.tree_util.tree_flatten_with_path(template)
     leaves = []
     for path, like in paths:
@@ -67,13 +70,16 @@ def restore(out, arrays: dict, prefix: str, template):
         if value.shape != np.shape(like) or value.dtype != np.asarray(like).dtype:
             raise damaged(out, f"{name} is {value.dtype}{list(value.shape)}, expected "
                           f"{np.asarray(like).dtype}{list(np.shape(like))}")  # fmt: skip
-        leaves.append(jnp.asarray(value))
+        leaves.append(to_array(value))
     return jax.tree_util.tree_unflatten(tree, leaves)
 
 
-def save_checkpoint(out, meta: dict, ga_state, refine: RefineState | None = None) -> None:
-    """Write meta, the GA state and (if given) the refinement state, atomically."""
-    arrays = named_arrays("ga", ga_state)
+def save_checkpoint(
+    out, meta: dict, search_state, refine: RefineState | None = None, prefix: str = "ga"
+) -> None:
+    """Write meta, the search state (its arrays under ``prefix``, the method's name) and
+    (if given) the refinement state, atomically."""
+    arrays = named_arrays(prefix, search_state)
     if refine is not None:
         arrays.update(named_arrays("refine", refine))
     buf = io.BytesIO()

@@ -1,13 +1,14 @@
 """The finish phase: choose the gains, evaluate them on held-out winds, write the outputs.
 
-The GA's best is kept unless the refinement found a lower objective. Held-out evaluation
+The search's best (the GA's or CMA-ES's) is kept unless the refinement found a lower
+objective. Held-out evaluation
 flies the tuned and the paper's gains on the nominal plant over the held-out gust seeds,
 on each held-out path (``jaxquad._summary.evaluate_table``). Outputs in the job folder:
 
     best_gains.json   the tuned gains (all six, a gains file for ``--gains``)
     heldout.json      per held-out path, law and mean wind speed: tuned vs paper gains
-    summary.json      objectives (GA, refined, kept, the paper's gains), settings
-    history.csv       one row per GA generation; refine.csv one per Adam step
+    summary.json      objectives (search, refined, kept, the paper's gains), settings
+    history.csv       one row per search generation; refine.csv one per Adam step
     timings.json      seconds per generation / step and of the run (not committed)
     convergence.png   history and refinement (with matplotlib)
 
@@ -47,13 +48,14 @@ def write_refine(out, meta) -> None:
 
 
 def _choose(ctx, meta, state):
-    """(J of the GA's best, the refinement's best, whether it is kept, the final genome)."""
-    ga_best_x = replicated(jnp.asarray(state.best_x, ctx.dtype))
-    j_ga = float(ctx.single(ga_best_x))
+    """(J of the search's best, the refinement's best, whether it is kept, the final
+    genome)."""
+    search_best_x = replicated(jnp.asarray(state.best_x, ctx.dtype))
+    j_search = float(ctx.single(search_best_x))
     refined = meta.get("refine_best", {"objective": math.inf, "genome": None})
-    keep = refined["genome"] is not None and refined["objective"] < j_ga
-    x_final = jnp.asarray(refined["genome"], ctx.dtype) if keep else ga_best_x
-    return j_ga, refined, keep, x_final
+    keep = refined["genome"] is not None and refined["objective"] < j_search
+    x_final = jnp.asarray(refined["genome"], ctx.dtype) if keep else search_best_x
+    return j_search, refined, keep, x_final
 
 
 def heldout_tables(job, tuned: jq.Gains, dtype) -> dict:
@@ -94,7 +96,8 @@ def _summary(ctx, j_ga, refined, keep) -> dict:
         "job": job.name,
         "laws": list(job.laws),
         "tuned_fields": list(job.tune),
-        "objective_ga": j_ga,
+        "search": job.search_settings(),
+        "objective_ga": j_ga,  # the search phase's best, whichever its method
         "objective_refined": finite_or_none(refined["objective"]),
         "kept": "refined" if keep else "ga",
         "objective_final": refined["objective"] if keep else j_ga,
@@ -160,7 +163,7 @@ def _convergence_plot(ctx, meta, summary) -> None:
     plots.convergence_figure(
         meta["history"], meta["refine"], os.path.join(ctx.out, "convergence.png"),
         f"tuning job '{ctx.job.name}': convergence", objective_label(ctx.job),
-        reference=reference, caption=caption,
+        reference=reference, caption=caption, search=ctx.search.label,
     )  # fmt: skip
 
 

@@ -5,10 +5,12 @@ defines; every error is a :class:`JobError` naming the key and what it accepts. 
 from a file path or, by name, from the bundled jobs (the package data ``jaxquad.jobs``,
 which is the repository's ``tuning/`` folder).
 
-The value checks and :class:`JobError` are in ``_values``; the reference paths
-(``paths``, ``heldout_paths``, ``[waypoints.NAME]``) in ``_job_paths``: a job without them
-flies the one path ``config.path`` as it always did, and :meth:`Job.path_config` gives the
-config of any of its paths.
+``[search]`` chooses the search phase's method, the GA or CMA-ES (docs/model.md §19);
+``x64`` the job's dtype (``Job.dtype``, ``Job.precision``), its own whatever the
+process's default. The value checks and :class:`JobError` are in ``_values``; the
+reference paths (``paths``, ``heldout_paths``, ``[waypoints.NAME]``) in ``_job_paths``: a
+job without them flies the one path ``config.path`` as it always did, and
+:meth:`Job.path_config` gives the config of any of its paths.
 """
 
 from __future__ import annotations
@@ -20,7 +22,11 @@ import os
 import tomllib
 from importlib import resources
 
+import jax
+import numpy as np
+
 import jaxquad as jq
+from jaxquad._cmaes import CMAParams
 from jaxquad._config import FIELDS as CONFIG_FIELDS
 from jaxquad._ga import GAParams
 from jaxquad.tuning._genome import LAW_GAINS
@@ -29,6 +35,8 @@ from jaxquad.tuning._values import JobError, _num, _pair, _reject_unknown, _seed
 
 DEFAULT_BOUNDS = (0.1, 100.0)  # per tuned gain, docs/model.md §9
 SCENARIOS = ("paper", "flight")
+SEARCHES = ("ga", "cmaes")  # [search] method: jaxquad._ga, or the cmaes package (jaxquad._cmaes)
+DEFAULT_SIGMA = 0.25  # [search] sigma: CMA-ES's initial step, a fraction of each log-bound width
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +61,7 @@ class Job:
     lower: tuple
     upper: tuple
     ga: GAParams
-    generations: int
+    generations: int  # of the search phase (either method), [ga] generations
     checkpoint_every: int
     refine_steps: int
     learning_rate: float
@@ -67,6 +75,39 @@ class Job:
     roll_weight: float = 0.0
     mass_scale_range: tuple | None = None
     drag_scale_range: tuple | None = None
+    search: str = "ga"  # [search] method, one of SEARCHES
+    search_seed: int | None = None  # [search] seed; None: the job's seed
+    sigma: float = DEFAULT_SIGMA  # [search] sigma (cmaes)
+
+    @property
+    def search_key(self) -> int:
+        """The search's seed: ``[search] seed``, else the job's ``seed`` (which also draws
+        the training plants, so another search seed flies the same training batch)."""
+        return self.seed if self.search_seed is None else self.search_seed
+
+    @property
+    def cma(self) -> CMAParams:
+        """The CMA-ES settings: ``[ga] population`` samples a generation, ``sigma``."""
+        return CMAParams(pop_size=self.ga.pop_size, sigma=self.sigma)
+
+    def search_settings(self) -> dict:
+        """The search phase's settings, JSON-able (checkpoint meta, summary.json)."""
+        out = {"method": self.search, "seed": self.search_key}
+        if self.search == "cmaes":
+            out["sigma"] = self.sigma
+        return out
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The job's float dtype, its own whatever the process's default: float64 with
+        ``x64 = true``, else float32 (docs/model.md §19)."""
+        return np.dtype(np.float64 if self.x64 else np.float32)
+
+    def precision(self):
+        """A context in which JAX computes in the job's dtype: ``jax.enable_x64(x64)``,
+        scoped to the block (the process's global flag is left as it is). Everything the
+        job builds and flies runs inside it (docs/model.md §19)."""
+        return jax.enable_x64(self.x64)
 
     def path_config(self, name: str) -> jq.Config:
         """The job's config flying the path ``name`` (a built-in or one of its waypoint
@@ -84,7 +125,9 @@ SECTIONS = {
     "": {
         "name", "laws", "tune", "seed", "x64", "config", "wind", "bounds", "ga", "refine",
         "gains", "scenario", "objective", "randomize", "paths", "heldout_paths", "waypoints",
+        "search",
     },
+    "search": {"method", "seed", "sigma"},
     "wind": {"mean_speeds", "train_seeds", "heldout_seeds", "turbulence", "direction"},
     "ga": {"population", "generations", "checkpoint_every", *GAParams._fields} - {"pop_size"},
     "refine": {"steps", "learning_rate", "clip_norm"},
@@ -205,7 +248,8 @@ def _bounds_section(raw, tune) -> dict:
 
 
 def _ga_section(raw) -> dict:
-    """[ga]: population, generations, checkpoint interval and GAParams fields."""
+    """[ga]: population and generations (the search phase's budget, whichever its
+    method), the checkpoint interval and the GA's operators (GAParams fields)."""
     ga_raw = dict(raw.get("ga", {}))
     pop = _num("ga.population", ga_raw.pop("population", 64), lo=4, integer=True)
     gens = _num("ga.generations", ga_raw.pop("generations", 30), lo=1, integer=True)
@@ -226,6 +270,41 @@ def _ga_section(raw) -> dict:
     return dict(ga=ga, generations=gens, checkpoint_every=every)
 
 
+def _search_section(raw) -> dict:
+    """[search]: the search phase before the refinement (docs/model.md §19): ``method``
+    "ga" (default) or "cmaes", its ``seed`` (default the job's) and CMA-ES's ``sigma``.
+    Both methods search the same log-gain box with ``[ga] population`` x ``generations``
+    evaluations; the other [ga] keys are the GA's operators."""
+    sec = raw.get("search", {})
+    method = sec.get("method", "ga")
+    if method not in SEARCHES:
+        shown = " or ".join(f'"{m}"' for m in SEARCHES)
+        raise JobError(f"search.method: accepted {shown}, got {method!r}")
+    seed = sec.get("seed")
+    if seed is not None:
+        seed = _num("search.seed", seed, lo=0, integer=True)
+    sigma = float(_num("search.sigma", sec.get("sigma", DEFAULT_SIGMA), lo=0, open_lo=True))
+    if sigma > 1:
+        raise JobError(f"search.sigma: accepted range (0, 1] (a fraction of each log-bound "
+                       f"width), got {sec['sigma']!r}")  # fmt: skip
+    return dict(search=method, search_seed=seed, sigma=sigma)
+
+
+def with_search(job: Job, method=None, seed=None) -> Job:
+    """``job`` with its search method and/or search seed replaced (``jaxquad tune --search
+    --search-seed``); the checkpoint records them, so a resume with others is refused."""
+    if method is not None and method not in SEARCHES:
+        shown = " or ".join(f'"{m}"' for m in SEARCHES)
+        raise JobError(f"search.method: accepted {shown}, got {method!r}")
+    if seed is not None:
+        _num("search.seed", seed, lo=0, integer=True)
+    return dataclasses.replace(
+        job,
+        search=job.search if method is None else method,
+        search_seed=job.search_seed if seed is None else seed,
+    )
+
+
 def _refine_section(raw) -> dict:
     """[refine]: optax Adam steps, learning rate and gradient clipping norm."""
     ref = raw.get("refine", {})
@@ -244,7 +323,7 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
     """Validate a parsed TOML job; ``raw_bytes`` (the file) gives the job's source hash,
     which ties a checkpoint to the file that made it."""
     _check_keys("", raw)
-    for s in ("wind", "ga", "refine", "objective", "randomize"):
+    for s in ("wind", "ga", "refine", "objective", "randomize", "search"):
         _check_keys(s, raw.get(s, {}))
     kw = _identity(raw, default_name)
     kw.update(_config_section(raw, kw["scenario"]))
@@ -255,6 +334,7 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
     kw.update(_wind_section(raw))
     kw.update(_bounds_section(raw, kw["tune"]))
     kw.update(_ga_section(raw))
+    kw.update(_search_section(raw))
     kw.update(_refine_section(raw))
     return Job(**kw, source_hash=hashlib.sha256(raw_bytes).hexdigest())
 

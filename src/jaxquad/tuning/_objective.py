@@ -10,9 +10,17 @@ once from the job's seed (§15): n_paths x n_winds draws in one call, path-major
 flies draws [i n_winds, (i + 1) n_winds)). Every individual flies the same gusts and
 plants (common random numbers). With one path (no ``paths`` key) all of this is the
 single-path objective it always was, bit for bit.
+
+Precision: a job computes in its own dtype (``Job.dtype``: float32 unless ``x64 = true``),
+whatever the process's default. Everything here builds its arrays inside
+``Job.precision()`` (a scoped ``jax.enable_x64``), and the functions
+:func:`make_objective` returns enter it on every call, so a float32 job flies float32 in a
+process with x64 on, and an x64 job float64 in one without.
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -32,18 +40,20 @@ def plant_draws(job: Job, n_flights: int, dtype=None):
     """The training plants' scale factors: (mass_scale, drag_scale), each (n_flights,)
     drawn uniformly from the job's ranges with a key from the job's seed (the same
     draws every call: common random numbers); a factor the job does not randomise is
-    all ones. None when the job randomises nothing."""
+    all ones; in ``dtype``, default the job's (``Job.dtype``). None when the job
+    randomises nothing."""
     if job.mass_scale_range is None and job.drag_scale_range is None:
         return None
-    dtype = jnp.result_type(float) if dtype is None else dtype
-    key = jax.random.fold_in(jax.random.PRNGKey(job.seed), _PLANT_STREAM)
-    out = []
-    ranges = (job.mass_scale_range, job.drag_scale_range)
-    for k, rng in zip(jax.random.split(key), ranges, strict=True):
-        if rng is None:
-            out.append(jnp.ones((n_flights,), dtype))
-        else:
-            out.append(jax.random.uniform(k, (n_flights,), dtype, rng[0], rng[1]))
+    dtype = job.dtype if dtype is None else dtype
+    with job.precision():
+        key = jax.random.fold_in(jax.random.PRNGKey(job.seed), _PLANT_STREAM)
+        out = []
+        ranges = (job.mass_scale_range, job.drag_scale_range)
+        for k, rng in zip(jax.random.split(key), ranges, strict=True):
+            if rng is None:
+                out.append(jnp.ones((n_flights,), dtype))
+            else:
+                out.append(jax.random.uniform(k, (n_flights,), dtype, rng[0], rng[1]))
     return tuple(out)
 
 
@@ -74,8 +84,13 @@ def n_train_winds(job: Job) -> int:
 def training_runs(job: Job, n_winds: int, dtype=None) -> list:
     """[(config, plant or None)] of the training flights, one per training path and law,
     path-major: the job's config on the path with the law, and for a randomised job the
-    path's slice of the plant draws (one plant per wind)."""
-    dtype = jnp.result_type(float) if dtype is None else dtype
+    path's slice of the plant draws (one plant per wind); ``dtype`` default the job's."""
+    dtype = job.dtype if dtype is None else dtype
+    with job.precision():
+        return _training_runs(job, n_winds, dtype)
+
+
+def _training_runs(job: Job, n_winds: int, dtype) -> list:
     draws = plant_draws(job, len(job.paths) * n_winds, dtype)
     runs = []
     for i, name in enumerate(job.paths):
@@ -88,15 +103,31 @@ def training_runs(job: Job, n_winds: int, dtype=None) -> list:
     return runs
 
 
+def in_precision(job: Job, fn):
+    """``fn`` called inside ``job.precision()``, whatever the caller's precision."""
+
+    @functools.wraps(fn)
+    def call(*args):
+        with job.precision():
+            return fn(*args)
+
+    return call
+
+
 def make_objective(job: Job, seeds=None):
     """J(genome) for a (D,) genome and the population version (P, D) -> ((P,), diverged
-    fraction), both jit-compiled. Common random numbers: one wind batch, flown on every
+    fraction), both jit-compiled and run in the job's precision (``Job.precision``; pass
+    genomes of ``job.dtype``). Common random numbers: one wind batch, flown on every
     training path, and, for a randomised job, one plant per flight (:func:`plant_draws`,
     :func:`training_runs`). Every (path, law) flies as many flights, so the mean of their
     means is the mean over all flights."""
-    seeds = job.train_seeds if seeds is None else seeds
+    with job.precision():
+        return _make_objective(job, job.train_seeds if seeds is None else seeds)
+
+
+def _make_objective(job: Job, seeds):
     winds = jq.wind_batch(job.mean_speeds, seeds, job.direction, job.turbulence)
-    runs = training_runs(job, int(winds.speed.shape[0]), jnp.result_type(float))
+    runs = training_runs(job, int(winds.speed.shape[0]), job.dtype)
 
     def costs(gains):
         return [jq.evaluate(gains, c, winds, phys) for c, phys in runs]
@@ -112,7 +143,7 @@ def make_objective(job: Job, seeds=None):
         gains = genome_to_gains(genome, job.tune, job.base_gains)
         return sum(flight_cost(c, job).mean() for c in costs(gains)) / len(runs)
 
-    return jax.jit(single), jax.jit(population)
+    return in_precision(job, jax.jit(single)), in_precision(job, jax.jit(population))
 
 
 def replicated(tree):
@@ -140,7 +171,7 @@ def paper_objective(job: Job, single, population) -> dict:
     """J of the paper's gains on the training batch, the fraction of its flights that
     diverged and, when some did, a note that J is then made of the divergence penalty.
     All None when the job's fixed gains are not the paper's (J would mean another set)."""
-    dtype = jnp.result_type(float)
+    dtype = job.dtype
     paper = jq.Gains.paper(dtype)
     if any(getattr(job.base_gains, n) != getattr(paper, n) for n in jq.Gains._fields):
         return {"objective_paper": None, "objective_paper_diverged": None,

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 
 from jaxquad._io import read_json
+from jaxquad.tuning._search import LABELS
 
 # Gains field (the name in gains files) -> the paper's symbol (docs/model.md §9)
 SYMBOLS = {
@@ -47,8 +48,9 @@ def _gains_lines(gains, paper, tuned_fields) -> list[str]:
 def _objective_line(s) -> str:
     paths = s.get("train_paths") or []
     where = "training winds" + (f" on paths {', '.join(paths)}" if len(paths) > 1 else "")
+    method = (s.get("search") or {}).get("method", "ga")  # summaries before [search]: GA
     line = (
-        f"objective J ({where}): GA {s['objective_ga']:.6g}, refined "
+        f"objective J ({where}): {LABELS[method]} {s['objective_ga']:.6g}, refined "
         f"{s['objective_refined']:.6g}, kept {s['kept']}"
     )
     if s.get("objective_paper") is not None:

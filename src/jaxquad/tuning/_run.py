@@ -1,11 +1,13 @@
-"""Running a job: the GA phase, the refinement phase, then the finish (``_finish.py``).
+"""Running a job: the search phase, the refinement phase, then the finish (``_finish.py``).
 
-Phases ga -> refine -> heldout -> done. The GA (``jaxquad._ga``, one jit-compiled
-ask / evaluate / tell per generation) searches the log-gains within the bounds; Adam
-(optax, with global-norm clipping) then refines its best through the differentiable
-rollout, clipped to the same box, keeping the best iterate. The job checkpoints every
-``checkpoint_every`` generations / steps and at each phase's end, so a killed job resumed
-with ``resume=True`` produces bitwise the same results as an uninterrupted one.
+Phases search -> refine -> heldout -> done, the search phase named by its method ("ga" or
+"cmaes", ``_search.py``). The search (the GA, ``jaxquad._ga``, one jit-compiled ask /
+evaluate / tell per generation; or CMA-ES, ``jaxquad._cmaes``) looks for log-gains within
+the bounds; Adam (optax, with global-norm clipping) then refines its best through the
+differentiable rollout, clipped to the same box, keeping the best iterate. The job
+checkpoints every ``checkpoint_every`` generations / steps and at each phase's end, so a
+killed job resumed with ``resume=True`` produces bitwise the same results as an
+uninterrupted one (docs/model.md §19).
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from jaxquad._ga import ga_ask, ga_init, ga_tell
 from jaxquad._io import remove_orphans
 from jaxquad.tuning import _finish
 from jaxquad.tuning._checkpoint import (
@@ -33,6 +34,7 @@ from jaxquad.tuning._job import Job, JobError
 from jaxquad.tuning._lock import job_lock
 from jaxquad.tuning._log import Log
 from jaxquad.tuning._objective import make_objective, replicated
+from jaxquad.tuning._search import Search, make_search
 
 
 @dataclasses.dataclass
@@ -48,6 +50,7 @@ class RunContext:
     single: object  # jit J(genome)
     population: object  # jit (P, D) -> ((P,), diverged fraction)
     t_start: float
+    search: Search  # the search phase's method
 
 
 def run_job(job: Job, out: str, resume: bool = False, log=None) -> dict:
@@ -56,17 +59,18 @@ def run_job(job: Job, out: str, resume: bool = False, log=None) -> dict:
     ``log``: the stream for notes and progress (default: ``sys.stderr`` at call time).
     While it runs the folder is locked (``out/.lock``); a damaged checkpoint, a busy folder
     or a checkpoint of another job file is a :class:`JobError`, raised before any file of
-    ``out`` changes."""
+    ``out`` changes.
+
+    The job runs in its own dtype (``job.dtype``: float32 unless ``x64 = true``), inside
+    ``job.precision()``, a scoped ``jax.enable_x64``: the process's default does not
+    change what the job computes, and the global flag is left as it is."""
     log = log if isinstance(log, Log) else Log(log)
-    dtype = jnp.result_type(float)
-    if job.x64 and dtype != jnp.float64:
-        raise JobError("x64: the job asks for float64; enable jax_enable_x64 before running it")
-    with job_lock(out, job.name, log):
-        ctx = _context(job, out, log, dtype)
+    with job.precision(), job_lock(out, job.name, log):
+        ctx = _context(job, out, log, job.dtype)
         meta, state, arrays = _start(ctx, resume)
         for name in remove_orphans(out):
             log.note(f"{out}: removed {name}, left by a write that was cut short")
-        state = _ga_phase(ctx, meta, state)
+        state = _search_phase(ctx, meta, state)
         if meta["phase"] == "refine":
             _refine_phase(ctx, meta, state, arrays)
         summary = _finish.finish(ctx, meta, state)
@@ -79,32 +83,43 @@ def _context(job, out, log, dtype) -> RunContext:
     lower = jnp.log(jnp.asarray(job.lower, dtype))
     upper = jnp.log(jnp.asarray(job.upper, dtype))
     single, population = make_objective(job)
-    return RunContext(job, out, log, dtype, lower, upper, single, population, time.perf_counter())
+    search = make_search(job, lower, upper, population, dtype)
+    t0 = time.perf_counter()
+    return RunContext(job, out, log, dtype, lower, upper, single, population, t0, search)
 
 
 def _start(ctx: RunContext, resume: bool):
-    """(meta, GA state, checkpoint arrays) of a fresh run or of the checkpoint resumed."""
-    job = ctx.job
-    template = ga_init(jax.random.PRNGKey(job.seed), ctx.lower, ctx.upper, job.ga)
+    """(meta, search state, checkpoint arrays) of a fresh run or of the checkpoint resumed."""
+    job, search = ctx.job, ctx.search
+    template = search.init()
     ck = load_checkpoint(ctx.out) if resume else None
     if ck is None:
         if resume:
             ctx.log.note(f"--resume: no checkpoint in {ctx.out}; starting {job.name} afresh")
-        meta = {"source_hash": job.source_hash, "phase": "ga", "history": [], "refine": []}
+        meta = {"source_hash": job.source_hash, "search": job.search_settings(),
+                "phase": search.method, "history": [], "refine": []}  # fmt: skip
         meta["timings"] = {"generation": [], "refine": []}
-        return meta, replicated(template), {}
+        return meta, search.place(template), {}
     meta, arrays = ck
     if meta["source_hash"] != job.source_hash:
         raise JobError(f"--resume: the checkpoint in {ctx.out} belongs to a different job file")
+    # a checkpoint from before [search] existed was made by the GA with the job's seed
+    made_by = meta.setdefault("search", {"method": "ga", "seed": job.seed})
+    if made_by != job.search_settings():
+        raise JobError(
+            f"--resume: the checkpoint in {ctx.out} was made by the search {made_by}, this run "
+            f"asks for {job.search_settings()}; resume with the same search or rerun without "
+            "--resume"
+        )
     meta.setdefault("timings", {"generation": [], "refine": []})
-    state = replicated(restore(ctx.out, arrays, "ga", template))
+    state = search.place(restore(ctx.out, arrays, search.method, template, search.to_array))
     ctx.log.note(f"resuming {job.name} at phase {meta['phase']}")
     return meta, state, arrays
 
 
 def checkpoint(ctx: RunContext, meta, state, refine=None) -> None:
     """The checkpoint, and history.csv as it stands."""
-    save_checkpoint(ctx.out, meta, state, refine)
+    save_checkpoint(ctx.out, meta, state, refine, prefix=ctx.search.method)
     _finish.write_history(ctx.out, meta)
 
 
@@ -112,20 +127,7 @@ def _due(done: int, total: int, every: int) -> bool:
     return done % every == 0 or done == total
 
 
-# --------------------------------------------------------------------------- GA
-
-
-def _generation_fn(ctx: RunContext):
-    """One jit-compiled generation: ask, evaluate the population, tell."""
-    job, lower, upper = ctx.job, ctx.lower, ctx.upper
-
-    @jax.jit
-    def generation(state):
-        pop, state = ga_ask(state, lower, upper, job.ga)
-        fit, div = ctx.population(pop)
-        return ga_tell(state, pop, fit, job.ga), fit, div
-
-    return generation
+# --------------------------------------------------------------------------- search
 
 
 def _history_row(generation, fit, div, state) -> dict:
@@ -141,12 +143,12 @@ def _history_row(generation, fit, div, state) -> dict:
     }
 
 
-def _ga_phase(ctx: RunContext, meta, state):
-    """Generations until ``job.generations``; the GA state at the end."""
-    if meta["phase"] != "ga":
+def _search_phase(ctx: RunContext, meta, state):
+    """Generations until ``job.generations``; the search state at the end."""
+    if meta["phase"] != ctx.search.method:
         return state
     job = ctx.job
-    generation = _generation_fn(ctx)
+    generation = ctx.search.generation
     while len(meta["history"]) < job.generations:
         t0 = time.perf_counter()
         state, fit, div = jax.block_until_ready(generation(state))
@@ -156,7 +158,10 @@ def _ga_phase(ctx: RunContext, meta, state):
         meta["timings"]["generation"].append(seconds)
         best = meta["history"][-1]["best_so_far"]
         ctx.log.progress(
-            f"{job.name} GA", g, job.generations, f"best J {best:.5g} ({seconds:.2f} s/gen)"
+            f"{job.name} {ctx.search.label}",
+            g,
+            job.generations,
+            f"best J {best:.5g} ({seconds:.2f} s/gen)",
         )
         if _due(g, job.generations, job.checkpoint_every):
             if g == job.generations:

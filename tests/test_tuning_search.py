@@ -1,0 +1,193 @@
+"""The search phase a job chooses (``[search]``, docs/model.md §19): the section's keys and
+errors, ``--search`` / ``--search-seed``, the search seed apart from the plants' seed, and
+CMA-ES on the smoke job: killed and resumed it gives bitwise the uninterrupted run, and a
+checkpoint of one search is not resumed by another."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from jaxquad import tuning
+from jaxquad.cli import main
+from jaxquad.tuning import _checkpoint
+
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+SMOKE = os.path.join(ROOT, "tuning", "smoke.toml")
+OUTPUTS = ("best_gains.json", "heldout.json", "summary.json", "history.csv", "refine.csv")
+
+
+def _job(tmp_path, text, name="job.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return tuning.load_job(str(p))
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("[search]\nmethod = 'pso'\n", r'^search\.method: accepted "ga" or "cmaes", got \'pso\'$'),
+        ("[search]\nmethod = 1\n", r'^search\.method: accepted "ga" or "cmaes", got 1$'),
+        ("[search]\nsigma = 0\n", r"^search\.sigma: must be > 0, got 0$"),
+        ("[search]\nsigma = 2.0\n", r"^search\.sigma: accepted range \(0, 1\]"),
+        ("[search]\nseed = -1\n", r"^search\.seed: must be >= 0, got -1$"),
+        ("[search]\nseed = 1.5\n", r"^search\.seed: expected an integer"),
+        ("[search]\npopulation = 8\n", r"^search\.population: unknown key; accepted: method, "),
+        ("search = 'cmaes'\n", r"^search: expected a table"),
+    ],
+)
+def test_bad_search_section_names_the_key(tmp_path, text, match):
+    with pytest.raises(tuning.JobError, match=match):
+        _job(tmp_path, text)
+
+
+def test_search_defaults_and_settings(tmp_path):
+    plain = _job(tmp_path, "seed = 4\n")
+    assert (plain.search, plain.search_key, plain.sigma) == ("ga", 4, 0.25)
+    assert plain.search_settings() == {"method": "ga", "seed": 4}
+    job = _job(tmp_path, "seed = 4\n[search]\nmethod = 'cmaes'\nseed = 9\nsigma = 0.4\n")
+    assert job.search_settings() == {"method": "cmaes", "seed": 9, "sigma": 0.4}
+    assert job.cma.pop_size == job.ga.pop_size == 64 and job.cma.sigma == 0.4
+    every = {tuning.find_job(name).search for name in tuning.bundled_jobs()}
+    assert every <= set(tuning.SEARCHES)
+
+
+def test_search_seed_leaves_the_training_batch_alone():
+    flight = tuning.find_job("flight")  # a randomised job: its plants come from its seed
+    other = tuning.with_search(flight, "cmaes", 5)
+    assert (other.search, other.search_key, other.seed) == ("cmaes", 5, flight.seed)
+    assert other.source_hash == flight.source_hash
+    for a, b in zip(tuning.plant_draws(flight, 8), tuning.plant_draws(other, 8), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert tuning.with_search(flight) == flight
+    with pytest.raises(tuning.JobError, match=r'^search\.method: accepted "ga" or "cmaes"'):
+        tuning.with_search(flight, "nelder-mead")
+
+
+@pytest.mark.parametrize(
+    "flags, needle",
+    [(["--search", "pso"], "--search: invalid choice: 'pso'"),
+     (["--search-seed", "x"], "--search-seed: invalid int value: 'x'")],
+)  # fmt: skip
+def test_bad_search_flags_one_line_exit_2(tmp_path, capsys, flags, needle):
+    assert main(["tune", "smoke", "--out", str(tmp_path / "o"), *flags]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], lines
+    assert not (tmp_path / "o").exists()
+
+
+# --------------------------------------------------------------------------- CMA-ES runs
+
+
+class _KillAt:
+    """A log stream that raises KeyboardInterrupt (a simulated kill) on the first line
+    holding every one of ``parts``; the job then stops between two checkpoints."""
+
+    def __init__(self, *parts):
+        self.parts, self.lines = parts, []
+
+    def write(self, s):
+        self.lines.append(s)
+        if all(p in s for p in self.parts):
+            raise KeyboardInterrupt
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return False
+
+
+@pytest.fixture(scope="module")
+def cma_smoke(tmp_path_factory):
+    """The smoke job searched by CMA-ES, uninterrupted: (job, its folder)."""
+    job = tuning.with_search(tuning.load_job(SMOKE), "cmaes")
+    out = str(tmp_path_factory.mktemp("cma") / "ref")
+    tuning.run_job(job, out, log=_KillAt("no such line"))
+    return job, out
+
+
+@pytest.mark.slow
+def test_cmaes_job_outputs_search_and_its_checkpoint(cma_smoke):
+    job, out = cma_smoke
+    summary = json.loads(open(os.path.join(out, "summary.json")).read())
+    assert summary["search"] == {"method": "cmaes", "seed": 0, "sigma": 0.25}
+    assert summary["population"] == 8 and summary["generations"] == 6
+    history = open(os.path.join(out, "history.csv")).read().splitlines()
+    assert len(history) == 7  # one row per generation
+    best = [float(r.split(",")[-1]) for r in history[1:]]
+    assert best == sorted(best, reverse=True) and summary["objective_ga"] == best[-1]
+    assert summary["objective_final"] <= summary["objective_ga"]
+    meta, arrays = _checkpoint.load_checkpoint(out)
+    assert meta["phase"] == "done" and meta["search"] == summary["search"]
+    assert not [k for k in arrays if k.startswith("ga.")]
+    assert arrays["cmaes.cov"].shape == (4, 4) and arrays["cmaes.cov"].dtype == np.float64
+    assert arrays["cmaes.rng_key"].dtype == np.uint32 and int(arrays["cmaes.count"]) == 6
+    # the best genome is a float32 genome the job flew
+    x = arrays["cmaes.best_x"]
+    np.testing.assert_array_equal(x, x.astype(np.float32).astype(np.float64))
+    assert "objective J (training winds): CMA-ES " in tuning.report(out)
+
+
+@pytest.mark.slow
+def test_cmaes_kill_and_resume_is_bitwise_identical(cma_smoke, tmp_path):
+    job, ref = cma_smoke
+    out = str(tmp_path / "killed")
+    first = _KillAt("smoke CMA-ES [", "] 3/6 ")  # checkpoint at 2 only
+    with pytest.raises(KeyboardInterrupt):
+        tuning.run_job(job, out, log=first)
+    meta, _ = _checkpoint.load_checkpoint(out)
+    assert meta["phase"] == "cmaes" and len(meta["history"]) == 2
+    second = _KillAt("smoke refine [", "] 3/4 ")  # checkpoint at 2
+    with pytest.raises(KeyboardInterrupt):
+        tuning.run_job(job, out, resume=True, log=second)
+    assert "resuming smoke at phase cmaes" in second.lines
+    meta, _ = _checkpoint.load_checkpoint(out)
+    assert meta["phase"] == "refine" and len(meta["refine"]) == 2
+    third = _KillAt("no such line")
+    tuning.run_job(job, out, resume=True, log=third)
+    assert "resuming smoke at phase refine" in third.lines
+    for name in OUTPUTS:
+        assert (
+            open(os.path.join(out, name), "rb").read() == open(os.path.join(ref, name), "rb").read()
+        ), name
+    # a checkpoint of one search is not resumed by another, nor by another search seed
+    for other in (tuning.with_search(job, "ga"), tuning.with_search(job, seed=1)):
+        with pytest.raises(tuning.JobError, match="was made by the search"):
+            tuning.run_job(other, out, resume=True, log=_KillAt("no such line"))
+
+
+# --------------------------------------------------------------------------- the comparison
+
+
+def _rows(*cells):
+    return [{"ise_mean": m, "n_seeds": n, "n_diverged": d} for m, n, d in cells]
+
+
+def test_compare_pools_heldout_flights_and_applies_the_rule():
+    from jaxquad.tuning import compare
+
+    heldout = {"paths": {"helix": {"tuned": _rows((2.0, 4, 0), (10.0, 4, 2))},
+                         "line": {"tuned": _rows((None, 4, 4))}}}  # fmt: skip
+    pooled = compare._heldout(heldout)
+    # (2 x 4 + 10 x 2) / 6 flights that flew; 6 of 12 diverged
+    assert pooled["all"] == {"ise_mean": 28.0 / 6, "n_flown": 6, "n_diverged": 6}
+    assert pooled["paths"]["line"] == {"ise_mean": None, "n_flown": 0, "n_diverged": 4}
+
+    def agg(ise, div, margin, seeds=(0, 1)):
+        return {"heldout_ise_mean": ise, "heldout_diverged": div, "delay_margin_min": margin,
+                "seeds": list(seeds)}  # fmt: skip
+
+    ga = agg(70.0, 0, 0.065)
+    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 0, 0.065)}) == "cmaes"
+    assert compare.verdict({"ga": ga, "cmaes": agg(69.5, 0, 0.065)}) is None  # within 1 %
+    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 1, 0.065)}) is None  # lost a flight
+    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 0, 0.06)}) is None  # lost margin
+    assert compare.verdict({"ga": ga, "cmaes": agg(80.0, 0, 0.06)}) == "ga"
+    assert compare.verdict({"ga": ga, "cmaes": agg(80.0, 0, 0.07)}) is None  # GA: less margin
+    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 0, 0.07, (0,))}) is None
+    assert compare.verdict({"ga": ga}) is None
+    assert compare.plan(["paper", "flight"], (0, 1, 2), {"flight": (0, 1)}, ("ga", "cmaes"))[
+        -2:
+    ] == [("flight", "ga", 1), ("flight", "cmaes", 1)]
