@@ -44,14 +44,16 @@ def test_delay_line_reads_every_delay_up_to_its_length_at_a_traced_index():
             out, buf = act.delay_push(buf, ku[0], ku[1], steps)
             return buf, out
 
-        buf0 = act.delay_init(u[0], act.delay_rows(n_max))
+        buf0 = act.delay_init(u[0], act.delay_rows(n_max, traced=True))
         return jax.lax.scan(body, buf0, (jnp.arange(n), u))[1]
 
+    assert act.delay_rows(n_max, traced=True) == n_max + 1 and act.delay_rows(n_max) == n_max
     out = jax.jit(jax.vmap(line))(jnp.arange(n_max + 1))  # one trace, every delay
     for d in range(n_max + 1):
         np.testing.assert_array_equal(out[d], u[np.maximum(np.arange(n) - d, 0)], err_msg=d)
     # without a delay there is no buffer: the demand passes straight through
-    empty = act.delay_init(u[0], act.delay_rows(0))
+    assert act.delay_rows(0) == act.delay_rows(0, traced=True) == 0
+    empty = act.delay_init(u[0], 0)
     assert empty.shape == (0, 4)
     passed, buf = act.delay_push(empty, 3, u[3], 0)
     np.testing.assert_array_equal(passed, u[3])

@@ -110,12 +110,10 @@ def test_delay_line_shifts_a_step_by_exactly_the_delay():
     u = jnp.where(jnp.arange(n)[:, None] >= 7, 1.0, 0.0) * jnp.ones((n, 4))
 
     def body(buf, ku):
-        out, buf = act.delay_push(buf, ku[0], ku[1], n_delay)
+        out, buf = act.delay_push(buf, ku[0], ku[1])
         return buf, out
 
-    buf0 = act.delay_init(u[0], act.delay_rows(n_delay))
-    assert buf0.shape == (n_delay + 1, 4) and act.delay_rows(0) == 0
-    _, out = jax.lax.scan(body, buf0, (jnp.arange(n), u))
+    _, out = jax.lax.scan(body, act.delay_init(u[0], n_delay), (jnp.arange(n), u))
     np.testing.assert_array_equal(out[n_delay:], u[:-n_delay])
     np.testing.assert_array_equal(out[:n_delay], jnp.broadcast_to(u[0], (n_delay, 4)))
     np.testing.assert_array_equal(np.argmax(np.asarray(out[:, 0])), 7 + n_delay)

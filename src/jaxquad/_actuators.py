@@ -14,13 +14,13 @@ then each T_c clipped to [0, T_max]. Each rotor follows its command with a first
 lag T_dot = (T_c - T) / tau_m. The rotor limit belongs to the nominal vehicle:
 T_max = thrust_to_weight * m g / 4 with the Config's mass.
 
-The delay line (docs/model.md §14) holds the sampled demands of the last n_max + 1 steps
-(n_max = ``config.delay / dt``, the longest delay the loop may fly), the current one
-included: a ring buffer in the scan carry, starting full of u_c(x(0)). Step k writes its
-demand at row k mod (n_max + 1) and reads the demand of step k - n_d at row
-(k - n_d) mod (n_max + 1), so the delay n_d in [0, n_max] may be a traced integer (one
-compiled loop flies every delay up to n_max). Without a delay (n_max = 0) there is no
-buffer: the demand passes straight through.
+The delay line (docs/model.md §14) is a ring buffer of demands in the scan carry, starting
+full of u_c(x(0)). For the Config's own delay n_d it holds n_d demands: step k reads row
+k mod n_d (the demand of step k - n_d) and overwrites it with its own. Read at a traced
+delay n_d in [0, n_max] (n_max = ``config.delay / dt``) it holds n_max + 1: step k writes
+row k mod (n_max + 1) and reads row (k - n_d) mod (n_max + 1), so one compiled loop flies
+every delay up to n_max. Without a delay line (n_max = 0) the demand passes straight
+through.
 """
 
 from __future__ import annotations
@@ -113,11 +113,12 @@ def motor_lag(thrusts, commands, config):
     return (commands - thrusts) / config.motor_time_constant
 
 
-def delay_rows(max_steps: int) -> int:
-    """Rows of the delay line that flies every delay of 0..``max_steps`` steps:
-    ``max_steps + 1`` (the current demand and the ``max_steps`` before it), 0 without a
-    delay (docs/model.md §14)."""
-    return max_steps + 1 if max_steps > 0 else 0
+def delay_rows(max_steps: int, traced: bool = False) -> int:
+    """Rows of the delay line of ``max_steps`` steps (docs/model.md §14): ``max_steps``
+    for that delay alone, ``max_steps + 1`` to be read at a traced delay in
+    [0, ``max_steps``] (the current demand and the ``max_steps`` before it); 0 without a
+    delay."""
+    return max_steps + 1 if traced and max_steps > 0 else max_steps
 
 
 def delay_init(u0, rows: int):
@@ -125,15 +126,20 @@ def delay_init(u0, rows: int):
     return jnp.broadcast_to(u0, (rows, *jnp.shape(u0)))
 
 
-def delay_push(buffer, k, u, steps):
-    """At step k, store demand u and return (the demand of step k - ``steps``, new buffer).
+def delay_push(buffer, k, u, steps=None):
+    """At step k, store demand u and return (the demand of step k - n_d, new buffer).
 
-    ``steps``: the delay n_d in steps, a Python int or a traced integer in
-    [0, rows - 1]. With an empty buffer (no delay line) the demand passes straight
-    through; before step n_d the output is the buffer's initial content u_c(x(0)).
+    ``steps``: None, n_d = the buffer's rows (the Config's own delay: the row read is the
+    one overwritten); or the delay n_d, a traced integer in [0, rows - 1], for a buffer of
+    :func:`delay_rows` ``(n_max, traced=True)``. With an empty buffer (no delay line) the
+    demand passes straight through; before step n_d the output is the buffer's initial
+    content u_c(x(0)).
     """
     rows = buffer.shape[0]
     if rows == 0:
         return u, buffer
+    if steps is None:
+        i = k % rows
+        return buffer[i], buffer.at[i].set(u)
     buffer = buffer.at[k % rows].set(u)
     return buffer[(k - steps) % rows], buffer

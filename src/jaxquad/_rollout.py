@@ -7,11 +7,11 @@ per ``Config`` (a static pytree), shape and dtype, and differentiable in the gai
 noise block of the scan is wrapped in ``jax.checkpoint`` so reverse-mode memory stays
 bounded (one carry per block, the block's steps recomputed in the backward pass).
 
-The control delay (docs/model.md §14) is read from the delay line at a traced index: the
-line holds ``config.delay / dt`` + 1 demands (the longest delay the loop may fly) and the
-delay flown, ``config.delay`` unless the caller passes ``delay``, is an integer argument of
-the compiled loop, so one compile flies every delay up to the Config's (``vmap``-able, one
-per flight, as the plant).
+The control delay (docs/model.md §14): ``config.delay`` is the delay flown and the length
+of the delay line. Given ``delay`` (one per flight in ``evaluate``, as the plant), the loop
+reads the line at a traced index instead, an integer argument of the compiled loop, so
+one compile flies every delay up to the Config's; without it the loop is that of the
+Config's fixed delay.
 
 The reference path is sampled once on the grid t_k and the half steps t_k + dt/2 (it is
 the same for every flight of a batch); the gusts are drawn step by step inside the scan
@@ -106,11 +106,10 @@ def _cast(tree, dtype):
 
 
 def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, delay):
-    """The scan's step, and the two pieces the final sample reuses: the closed-loop field
-    ``f`` and the sampled ``actuation``. Unbatched. The carried state is the loop's
-    :class:`~jaxquad._closed_loop.Blocks`: RK4 combines them block by block, so the hot
-    loop never splits or joins a flat state vector. ``delay``: the control delay in steps
-    (an int, or a traced integer within the delay line)."""
+    """The scan's step, and the two pieces the final sample reuses: the field ``f`` and the
+    sampled ``actuation``. Unbatched. The carry is the loop's ``Blocks``: RK4 combines them
+    block by block, never a flat state vector. ``delay``: None (the Config's own delay) or
+    the control delay in steps, a traced integer within the delay line."""
     n, dt = config.n_steps, config.dt
     sampled = config.control == "sampled"
 
@@ -189,16 +188,17 @@ def _simulate(
     """The scan. Returns (costs, diverged_step, outputs or None). Unbatched.
 
     ``nominal``: the vehicle the controller knows; ``plant``: the one flown; ``delay``:
-    the control delay in steps, an integer array (traced: one compile for every delay,
-    clipped to the delay line's [0, ``config.delay_steps``]; :func:`_delay_steps` checks
-    concrete values) or None for ``config.delay_steps`` (docs/model.md §14)."""
+    None for the Config's own delay (the delay line of exactly ``config.delay_steps``
+    demands, the loop of a fixed delay), or the control delay in steps, an integer array
+    read at a traced index of a line of ``config.delay_steps + 1`` demands (one compile
+    for every delay; clipped to [0, ``config.delay_steps``], :func:`_delay_steps` checks
+    concrete values), docs/model.md §14."""
     dtype = _dtype_of(gains)
     gains, nominal, plant = _cast(gains, dtype), _cast(nominal, dtype), _cast(plant, dtype)
     n = config.n_steps
     sampled = config.control == "sampled"
-    if delay is None:
-        delay = config.delay_steps
-    else:
+    traced = delay is not None
+    if traced:
         delay = jnp.clip(delay, 0, config.delay_steps)
     refs = reference_grid(config, dtype)
     at = lambda sl: jax.tree.map(lambda a: a[sl], refs)  # noqa: E731
@@ -220,7 +220,7 @@ def _simulate(
     buf0 = None
     if sampled:
         u_0 = control_demand(x0, at(0), gp.mean + g0, gains, nominal, delta0, config)
-        buf0 = delay_init(u_0, delay_rows(config.delay_steps))
+        buf0 = delay_init(u_0, delay_rows(config.delay_steps, traced))
     att0 = kinematics(x0.vehicle, gp.mean + g0, config).att
     carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1), buf0, stats_init(att0[0], att0[1]))
     (xn, gn, dead, dead_at, buf_n, stats), outs = jax.lax.scan(
