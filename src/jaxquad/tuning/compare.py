@@ -156,13 +156,17 @@ def _margin(v) -> float:
 
 
 def aggregate(records) -> dict:
-    """Per job and method: means over the seeds, totals of diverged flights, the smallest
-    delay margin; and per job the verdict of the rule in the module's docstring."""
+    """Per job and method: means over the seeds that every method of the job finished
+    (paired seeds), totals of diverged flights, the smallest delay margin; and per job
+    the verdict of the rule in the module's docstring."""
     out = {}
     for job in dict.fromkeys(r["job"] for r in records):
+        mine = [r for r in records if r["job"] == job]
+        methods = [m for m in METHODS if any(r["method"] == m for r in mine)]
+        paired = set.intersection(*({r["seed"] for r in mine if r["method"] == m} for m in methods))
         per = {}
-        for method in METHODS:
-            rs = [r for r in records if r["job"] == job and r["method"] == method]
+        for method in methods:
+            rs = [r for r in mine if r["method"] == method and r["seed"] in paired]
             if not rs:
                 continue
             held = [r["heldout"]["all"]["ise_mean"] for r in rs]
@@ -244,7 +248,8 @@ def markdown(records, agg) -> str:
         )
     lines += [
         "",
-        "Per job and search, over its seeds: mean J, mean held-out ISE, held-out diverged "
+        "Per job and search, over the seeds both searches finished: mean J, mean held-out "
+        "ISE, held-out diverged "
         "(total), smallest delay margin, corner flights diverged (total). The winner has a "
         f"mean held-out ISE lower by more than {TIE:.0%} without losing a held-out flight or "
         "delay margin; otherwise neither wins.",
