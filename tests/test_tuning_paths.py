@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _streams import KillAt
 
 import jaxquad as jq
 from jaxquad import tuning
@@ -398,43 +399,24 @@ def test_heldout_json_and_report_have_one_block_per_heldout_path(default_run):
     assert lines[i + 1].split()[0] == "law" and lines[j + 1].split()[0] == "law"
 
 
-class _KillAt:
-    """A log stream that raises KeyboardInterrupt (a simulated kill) on the first line
-    holding every one of ``parts``; the job then stops between two checkpoints."""
-
-    def __init__(self, *parts):
-        self.parts, self.lines = parts, []
-
-    def write(self, s):
-        self.lines.append(s)
-        if all(p in s for p in self.parts):
-            raise KeyboardInterrupt
-
-    def flush(self):
-        pass
-
-    def isatty(self):
-        return False
-
-
 @pytest.mark.slow
 def test_resume_after_kills_with_two_paths_is_bitwise_identical(default_run, tmp_path):
     cwd, _ = default_run
     ref = cwd / "runs" / "paths2"
     job = tuning.load_job(str(cwd / "paths2.toml"))
     out = str(tmp_path / "killed")
-    first = _KillAt("paths2 GA [", "] 3/4 ")  # checkpoint at 2 only
+    first = KillAt("paths2 GA [", "] 3/4 ")  # checkpoint at 2 only
     with pytest.raises(KeyboardInterrupt):
         tuning.run_job(job, out, log=first)
     meta, _ = tuning._checkpoint.load_checkpoint(out)
     assert meta["phase"] == "ga" and len(meta["history"]) == 2
-    second = _KillAt("paths2 refine [", "] 3/3 ")  # checkpoint at 2
+    second = KillAt("paths2 refine [", "] 3/3 ")  # checkpoint at 2
     with pytest.raises(KeyboardInterrupt):
         tuning.run_job(job, out, resume=True, log=second)
     assert "resuming paths2 at phase ga" in second.lines
     meta, _ = tuning._checkpoint.load_checkpoint(out)
     assert meta["phase"] == "refine" and len(meta["refine"]) == 2
-    third = _KillAt("no such line")
+    third = KillAt("no such line")
     tuning.run_job(job, out, resume=True, log=third)
     assert "resuming paths2 at phase refine" in third.lines
     for name in OUTPUTS:
@@ -443,4 +425,4 @@ def test_resume_after_kills_with_two_paths_is_bitwise_identical(default_run, tmp
     # the checkpoint is tied to the job file: another set of paths is another job
     other = tuning.load_job(_write(tmp_path, RUN.replace('heldout_paths = ["line", "city"]', "")))
     with pytest.raises(tuning.JobError, match="belongs to a different job file"):
-        tuning.run_job(other, out, resume=True, log=_KillAt("no such line"))
+        tuning.run_job(other, out, resume=True, log=KillAt("no such line"))

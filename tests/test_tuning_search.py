@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 import pytest
+from _streams import KillAt
 
 from jaxquad import tuning
 from jaxquad.cli import main
@@ -80,31 +81,12 @@ def test_bad_search_flags_one_line_exit_2(tmp_path, capsys, flags, needle):
 # --------------------------------------------------------------------------- CMA-ES runs
 
 
-class _KillAt:
-    """A log stream that raises KeyboardInterrupt (a simulated kill) on the first line
-    holding every one of ``parts``; the job then stops between two checkpoints."""
-
-    def __init__(self, *parts):
-        self.parts, self.lines = parts, []
-
-    def write(self, s):
-        self.lines.append(s)
-        if all(p in s for p in self.parts):
-            raise KeyboardInterrupt
-
-    def flush(self):
-        pass
-
-    def isatty(self):
-        return False
-
-
 @pytest.fixture(scope="module")
 def cma_smoke(tmp_path_factory):
     """The smoke job searched by CMA-ES, uninterrupted: (job, its folder)."""
     job = tuning.with_search(tuning.load_job(SMOKE), "cmaes")
     out = str(tmp_path_factory.mktemp("cma") / "ref")
-    tuning.run_job(job, out, log=_KillAt("no such line"))
+    tuning.run_job(job, out, log=KillAt("no such line"))
     return job, out
 
 
@@ -134,18 +116,18 @@ def test_cmaes_job_outputs_search_and_its_checkpoint(cma_smoke):
 def test_cmaes_kill_and_resume_is_bitwise_identical(cma_smoke, tmp_path):
     job, ref = cma_smoke
     out = str(tmp_path / "killed")
-    first = _KillAt("smoke CMA-ES [", "] 3/6 ")  # checkpoint at 2 only
+    first = KillAt("smoke CMA-ES [", "] 3/6 ")  # checkpoint at 2 only
     with pytest.raises(KeyboardInterrupt):
         tuning.run_job(job, out, log=first)
     meta, _ = _checkpoint.load_checkpoint(out)
     assert meta["phase"] == "cmaes" and len(meta["history"]) == 2
-    second = _KillAt("smoke refine [", "] 3/4 ")  # checkpoint at 2
+    second = KillAt("smoke refine [", "] 3/4 ")  # checkpoint at 2
     with pytest.raises(KeyboardInterrupt):
         tuning.run_job(job, out, resume=True, log=second)
     assert "resuming smoke at phase cmaes" in second.lines
     meta, _ = _checkpoint.load_checkpoint(out)
     assert meta["phase"] == "refine" and len(meta["refine"]) == 2
-    third = _KillAt("no such line")
+    third = KillAt("no such line")
     tuning.run_job(job, out, resume=True, log=third)
     assert "resuming smoke at phase refine" in third.lines
     for name in OUTPUTS:
@@ -155,7 +137,7 @@ def test_cmaes_kill_and_resume_is_bitwise_identical(cma_smoke, tmp_path):
     # a checkpoint of one search is not resumed by another, nor by another search seed
     for other in (tuning.with_search(job, "ga"), tuning.with_search(job, seed=1)):
         with pytest.raises(tuning.JobError, match="was made by the search"):
-            tuning.run_job(other, out, resume=True, log=_KillAt("no such line"))
+            tuning.run_job(other, out, resume=True, log=KillAt("no such line"))
 
 
 # --------------------------------------------------------------------------- the comparison

@@ -19,48 +19,26 @@ kernel computes in float32 throughout (same code, float32 or float64).
 from __future__ import annotations
 
 import math
-from decimal import Decimal, getcontext
+from decimal import Decimal
 
 import numba
 import numpy as np
 
+from jaxquad._trig import _ATAN_P, _ATAN_Q, _PI_2, _split
+from jaxquad._trig import _COS64 as _COS
+from jaxquad._trig import _SIN64 as _SIN
+
 __all__ = ["make_math", "split_constant"]
 
-# pi/2 to 60 digits (enough for three float64 parts)
-_PI_2 = Decimal("1.57079632679489661923132169163975144209858469968755291048747")
-_SIN = (  # fdlibm __kernel_sin: S1..S6
-    -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
-    2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10,
-)  # fmt: skip
-_COS = (  # fdlibm __kernel_cos: C1..C6
-    4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
-    -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11,
-)  # fmt: skip
-_ATAN_P = (  # Cephes atan: P0..P4 (numerator, highest power first)
-    -8.750608600031904122785e-1, -1.615753718733365076637e1, -7.500855792314704667340e1,
-    -1.228866684490136173410e2, -6.485021904942025371773e1,
-)  # fmt: skip
-_ATAN_Q = (  # Cephes atan: Q0..Q4 (monic denominator, highest power first)
-    2.485846490142306297962e1, 1.650270098316988542046e2, 4.328810604912902668951e2,
-    4.853903996359136964868e2, 1.945506571482613964425e2,
-)  # fmt: skip
+# the constants and the Cody-Waite split are jaxquad's own (src/jaxquad/_trig.py): the same
+# fdlibm/Cephes recipe, here compiled by numba
 _MOREBITS = 6.123233995736765886130e-17  # pi/2 - float64(pi/2)
 
 
 def split_constant(value: Decimal, dtype, parts: int = 3, spare_bits: int = 12) -> tuple:
-    """``value`` as ``parts`` numbers of ``dtype`` that sum to it far beyond the dtype's
-    precision; all but the last have ``spare_bits`` fewer significant bits than the dtype,
-    so k * part is exact for integers |k| < 2**spare_bits (Cody-Waite)."""
-    getcontext().prec = 60
-    bits = np.finfo(dtype).nmant + 1 - spare_bits
-    out, rest = [], value
-    for _ in range(parts - 1):
-        m, e = math.frexp(float(rest))
-        hi = math.ldexp(math.floor(math.ldexp(m, bits)), e - bits)
-        out.append(dtype(hi))
-        rest -= Decimal(hi)
-    out.append(dtype(float(rest)))
-    return tuple(out)
+    """``value`` as ``parts`` numbers of ``dtype`` (jaxquad._trig's Cody-Waite split): k *
+    part is exact for integers |k| < 2**spare_bits for all but the last part."""
+    return tuple(dtype(v) for v in _split(value, dtype, parts, spare_bits))
 
 
 def _horner(coefficients, F):
