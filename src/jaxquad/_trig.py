@@ -159,7 +159,7 @@ def _atan_octant(lo, hi, pi_4):
     (lo + hi)), formed from lo and hi directly (no rounded lo / hi in between), so that
     the rational function's argument stays within |u| <= 0.66 and the sum with pi/4
     cancels little (float32's shorter ``atanf`` polynomial, valid to tan(pi/8) only,
-    forces a threshold there whose cancellation costs 3 ulp)."""
+    forces a threshold there whose cancellation exceeds the 2-ulp target)."""
     t = lo / hi
     reduce = t > 0.66
     u = jnp.where(reduce, (lo - hi) / (lo + hi), t)
