@@ -121,8 +121,8 @@ def evaluate(
     instead of ``config.delay``, a scalar or one per flight (shape L), each a whole
     multiple of dt in [0, ``config.delay``]: the Config's delay sizes the delay line, and
     every delay up to it flies the same compiled loop (docs/model.md §14). Returns
-    :class:`Costs` with leading axes G + L. Differentiable in the gains; safe under ``vmap`` and ``grad`` (the input
-    checks skip traced values). With more than one device the wind batch is sharded
+    :class:`Costs` with leading axes G + L. Differentiable in the gains; safe under
+    ``vmap`` and ``grad`` (the input checks skip traced values). With more than one device the wind batch is sharded
     across ``jax.devices()`` automatically; each device flies its share in passes of at
     most ``chunk`` flights (bitwise the same costs, a throughput setting only).
     """
