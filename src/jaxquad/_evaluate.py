@@ -122,9 +122,10 @@ def evaluate(
     multiple of dt in [0, ``config.delay``]: the Config's delay sizes the delay line, and
     every delay up to it flies the same compiled loop (docs/model.md §14). Returns
     :class:`Costs` with leading axes G + L. Differentiable in the gains; safe under
-    ``vmap`` and ``grad`` (the input checks skip traced values). With more than one device the wind batch is sharded
-    across ``jax.devices()`` automatically; each device flies its share in passes of at
-    most ``chunk`` flights (bitwise the same costs, a throughput setting only).
+    ``vmap`` and ``grad`` (the input checks skip traced values). With more than one device
+    the wind batch is sharded across ``jax.devices()`` automatically; each device flies its
+    share in passes of at most ``chunk`` flights (a throughput setting; a flight's costs
+    can differ in the last bits with its place in a pass, as XLA:CPU vectorises them).
     """
     gshape, wshape = _check_inputs(gains, config, winds)
     dtype = _dtype_of(gains)
