@@ -75,7 +75,9 @@ def test_mixed_healthy_and_diverged_batch():
     for i in (0, 2):
         w = jax.tree.map(lambda a, i=i: a[i : i + 1], winds)
         alone = jq.evaluate(GAINS, CFG1, w)
-        assert float(alone.ise[0]) == float(mixed.ise[i])
+        # its own value: alone or beside a diverged flight, to the last bits that XLA:CPU's
+        # vectorised kernels may round differently with a flight's place in the batch
+        assert float(alone.ise[0]) == pytest.approx(float(mixed.ise[i]), rel=1e-14, abs=0)
     grad = jax.grad(lambda g: jq.evaluate(g, CFG1, winds).ise.sum())(GAINS)
     assert all(np.isfinite(float(v)) for v in grad)
     tr = jq.rollout(GAINS, CFG1, jax.tree.map(lambda a: a[1], winds))

@@ -318,6 +318,7 @@ def test_simulate_reports_pitch_saturation_effort(capsys):
     assert "flight scenario" in text and "peak pitch" in text and "saturation" in text
 
 
+@pytest.mark.slow
 def test_evaluate_json_rows_carry_pitch_saturation_effort(capsys):
     argv = ["--scenario", "flight", "--law", "2", "--wind-speeds", "0,5", "--seeds", "0-1"]
     argv += ["--duration", "1", "--dt", "0.01", "--json"]

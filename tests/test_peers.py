@@ -255,7 +255,10 @@ def assert_matches_core(ours, core, rtol):
     assert np.all(ours["ise"][-2:] == 1e4) and np.all(ours["ise_heading"][-2:] == math.pi**2)
 
 
-@pytest.mark.parametrize("law,gains", [(1, PAPER), (2, LAW2_FLYING), (2, PAPER)])
+@pytest.mark.parametrize(
+    "law,gains",
+    [(1, PAPER), (2, LAW2_FLYING), pytest.param(2, PAPER, marks=pytest.mark.slow)],
+)
 def test_jax_core_matches_numpy_peer(law, gains):
     core, grids = core_and_grids(law, gains)
     assert_matches_core(peers.numpy_evaluate(gains, grids, law=law, dt=DT, duration=T), core, 1e-12)

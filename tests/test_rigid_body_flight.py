@@ -156,6 +156,7 @@ def test_roll_and_pitch_laws_against_the_definitions(lateral, rate):
         np.testing.assert_allclose(u[2], float(u3), rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_lateral_none_ignores_the_loop_fields_bit_for_bit():
     """Roll held at zero: the side-slip fields change nothing, and u2 is the zero-roll law."""
     winds = jq.wind_batch([0.0, 5.0], [3])

@@ -18,7 +18,7 @@ odd = jq.wind_batch([5.0], [0, 1, 2])                            # 3 flights: pa
 gains = jq.Gains.paper()
 c = jq.evaluate(gains, cfg, winds)
 shards = [s.data.shape for s in jq._evaluate._evaluate_jit(
-    gains, cfg, jq._evaluate._pad_to_devices(winds, 6), cfg.physical(), cfg.physical()
+    gains, cfg, jq._evaluate._pad_to_devices(winds, 6), cfg.physical(), (cfg.physical(), None)
     ).ise.addressable_shards]
 plants = jq.scaled_physical(cfg.physical(), jnp.linspace(0.8, 1.2, 3), jnp.linspace(0.6, 1.6, 3))
 grad = jax.grad(lambda g: jq.evaluate(g, cfg, winds).ise.mean())(gains)
