@@ -289,3 +289,39 @@ def test_revision_medians_summary():
     ).stdout  # fmt: skip
     assert "batch   1024: median 4.000 (rounds: 3.000, 5.000, 4.000)" in out
     assert "batch      1: median 0.100" in out and "grad   1024: median 6.500" in out
+
+
+def test_profile_grad_names_each_loop_body_kernel_by_its_root():
+    from benchmarks import profile_grad
+
+    text = """HloModule m
+
+%fused (a: f32[4]) -> f32[8] {
+  %a = f32[4]{0} parameter(0)
+  %z = f32[] constant(0)
+  ROOT %pad = f32[8]{0} pad(%a, %z), padding=0_4
+}
+
+%body (p: (s32[], f32[4])) -> (s32[], f32[4]) {
+  %p = (s32[], f32[4]{0}) parameter(0)
+  %a = f32[8]{0} fusion(%p), kind=kLoop, calls=%fused
+  %b = f32[4]{0} sine(%p)
+  %c = f32[4]{0} sine(%b)
+  ROOT %t = (s32[], f32[4]{0}) tuple(%p, %c)
+}
+
+%cond (p: (s32[], f32[4])) -> pred[] {
+  %p = (s32[], f32[4]{0}) parameter(0)
+  ROOT %c = pred[] compare(%p, %p), direction=LT
+}
+
+ENTRY %main (x: f32[4]) -> f32[4] {
+  %x = f32[4]{0} parameter(0)
+  %w = (s32[], f32[4]{0}) while(%x), condition=%cond, body=%body, backend_config=TRIP
+  ROOT %r = f32[4]{0} get-tuple-element(%w), index=1
+}
+""".replace("TRIP", '{"known_trip_count":{"n":"64"}}')
+    ((trip, body, hist),) = profile_grad.loops(text)
+    assert (trip, body) == (64, "body")
+    assert hist == {"fusion:pad": 1, "sine": 2}  # the tuple and parameter launch nothing
+    assert profile_grad.main(["--batch", "0"]) == 2
