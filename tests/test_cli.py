@@ -165,7 +165,7 @@ def test_diverged_flight_says_its_ise_is_the_penalty(capsys):
 def test_compile_cache_can_be_turned_off(tmp_path):
     """The command caches compiled loops in JAXQUAD's cache folder (here XDG_CACHE_HOME);
     JAXQUAD_COMPILE_CACHE=0 writes nothing there and the command still works."""
-    base = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    base = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "JAXQUAD_"))}
     args = ("simulate", "--json", "--duration", "1", "--dt", "0.01")
     on = _cli(*args, env={**base, "XDG_CACHE_HOME": str(tmp_path / "on")})
     assert on.returncode == 0, on.stderr
