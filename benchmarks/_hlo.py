@@ -57,6 +57,14 @@ def computations(hlo: str) -> tuple[dict[str, list[str]], str]:
     return comps, entry
 
 
+def while_parts(line: str) -> tuple[str, str, int | None]:
+    """(body, condition, trip count or None where XLA knows none) of a ``while`` line."""
+    body = re.search(r"body=%([\w.-]+)", line).group(1)
+    cond = re.search(r"condition=%([\w.-]+)", line).group(1)
+    trip = re.search(r'known_trip_count":\{"n":"(\d+)"', line)
+    return body, cond, int(trip.group(1)) if trip else None
+
+
 def kernels_per_call(hlo: str, unknown_trip=(1,)) -> dict:
     """``{"kernels", "fusions"}``: what one call of the program launches, loops unrolled by
     their trip counts. Where XLA knows none, a loop inside d such loops runs
@@ -77,11 +85,9 @@ def kernels_per_call(hlo: str, unknown_trip=(1,)) -> dict:
                 kernels += 1
                 continue
             if op == "while":
-                body = re.search(r"body=%([\w.-]+)", line).group(1)
-                cond = re.search(r"condition=%([\w.-]+)", line).group(1)
-                trip = re.search(r'known_trip_count":\{"n":"(\d+)"', line)
-                n = int(trip.group(1)) if trip else trips[min(depth, len(trips) - 1)]
-                inner = depth if trip else depth + 1
+                body, cond, trip = while_parts(line)
+                n = trip if trip is not None else trips[min(depth, len(trips) - 1)]
+                inner = depth if trip is not None else depth + 1
                 (kb, fb), (kc, fc) = count(body, inner), count(cond, inner)
                 kernels += n * kb + (n + 1) * kc
                 fusions += n * fb + (n + 1) * fc

@@ -38,18 +38,15 @@ def _body_histogram(comps, body):
 
 def loops(hlo: str):
     """``[(trip count or None, body name, Counter)]`` for every while loop of the program."""
-    from benchmarks._hlo import _opcode, computations
+    from benchmarks._hlo import _opcode, computations, while_parts
 
     comps, _ = computations(hlo)
     out = []
     for lines in comps.values():
         for line in lines:
             if _opcode(line) == "while":
-                body = re.search(r"body=%([\w.-]+)", line).group(1)
-                trip = re.search(r'known_trip_count":\{"n":"(\d+)"', line)
-                out.append(
-                    (int(trip.group(1)) if trip else None, body, _body_histogram(comps, body))
-                )
+                body, _, trip = while_parts(line)
+                out.append((trip, body, _body_histogram(comps, body)))
     return out
 
 
