@@ -108,7 +108,7 @@ def main(argv=None) -> int:
     nominal, plant = cfg.physical(jnp.float32), cfg.plant_physical(None, jnp.float32)
     if args.loop:
         return _loop(lambda: jax.block_until_ready(jq.evaluate(g, cfg, w).ise), args.loop)
-    hlo = _evaluate_jit.lower(g, cfg, w, nominal, plant).compile().as_text()
+    hlo = _evaluate_jit.lower(g, cfg, w, nominal, (plant, None)).compile().as_text()
     h = hlo_summary(hlo)
     print(f"jaxquad {jq.__file__}, {jax.device_count()} device(s), batch {args.batch}, float32")
     print(f"inner scan body (one RK4 step): {h['instructions']} HLO instructions, "

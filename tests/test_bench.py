@@ -3,6 +3,7 @@ compare implementations, its command line fails cleanly, and a tiny run writes a
 bench.json with the expected keys. Timings are never asserted."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -276,6 +277,18 @@ def test_profile_step_counts_the_kernels_of_the_busiest_computation():
     h = hlo_summary(hlo)
     assert h["fusions"] == 3 and h["kinds"] == {"kLoop": 2, "kInput": 1}
     assert h["instructions"] == 4 and dict(h["ops"]) == {"copy": 1}
+
+
+def test_profile_step_runs_on_the_current_evaluate():
+    """The script end to end (tiny batch and flight): it compiles the step through
+    _evaluate_jit's own signature and counts the body's kernels."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.profile_step", "--batch", "4", "--steps", "4",
+         "--top", "1"], cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    m = re.search(r"(\d+) fused kernels", proc.stdout)
+    assert m and int(m.group(1)) > 10, proc.stdout
 
 
 def test_revision_medians_summary():

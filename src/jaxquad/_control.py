@@ -18,6 +18,7 @@ import jax.numpy as jnp
 
 from jaxquad._guidance import wrap
 from jaxquad._trig import atan, cos, sin
+from jaxquad._vector import unstack
 
 
 def altitude_thrust(z, z_dot, ref, att, phys, config, zeta=None):
@@ -59,17 +60,19 @@ def bank_command(speed, u, air_xy, att, turn_rate, phys, config):
 def roll_torque(att, rates, phys, config, phi_c=None):
     """u2 = -Ix (kp_phi (phi - phi_c) + kd_phi phi_dot) - theta_dot psi_dot (Iy - Iz);
     phi_c = 0 (roll held at zero) when ``phi_c`` is None."""
+    p, q, r = unstack(rates)
     phi_err = att[0] if phi_c is None else att[0] - phi_c
-    coupling = rates[1] * rates[2] * (phys.iy - phys.iz)
-    return -phys.ix * (config.kp_phi * phi_err + config.kd_phi * rates[0]) - coupling
+    coupling = q * r * (phys.iy - phys.iz)
+    return -phys.ix * (config.kp_phi * phi_err + config.kd_phi * p) - coupling
 
 
 def yaw_torque(att, rates, heading, phys, config):
     """u4 = Iz (chi_d_ddot - kd_psi (psi_dot - chi_d_dot) - kp_psi wrap(psi - chi_d))
     - phi_dot theta_dot (Ix - Iy); ``heading`` = (chi_d, chi_d_dot, chi_d_ddot)."""
-    chi_d, chi_d_dot, chi_d_ddot = heading[0], heading[1], heading[2]
-    pd = chi_d_ddot - config.kd_psi * (rates[2] - chi_d_dot) - config.kp_psi * wrap(att[2] - chi_d)
-    return phys.iz * pd - rates[0] * rates[1] * (phys.ix - phys.iy)
+    chi_d, chi_d_dot, chi_d_ddot = unstack(heading)
+    p, q, r = unstack(rates)
+    pd = chi_d_ddot - config.kd_psi * (r - chi_d_dot) - config.kp_psi * wrap(att[2] - chi_d)
+    return phys.iz * pd - p * q * (phys.ix - phys.iy)
 
 
 def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: str):
@@ -86,11 +89,12 @@ def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: s
     """
     lam, kv, kq = gains.lam, gains.k_v, gains.k_q
     rho = phys.mass / u1
-    x1, x2, x3 = speed - speed_cmd[0], att[1], rates[1]
-    vd_dot, vd_ddot = speed_cmd[1], speed_cmd[2]
+    vd, vd_dot, vd_ddot = unstack(speed_cmd)
+    p, q, r = unstack(rates)
+    x1, x2, x3 = speed - vd, att[1], q
     common = -(kv + lam * kq) * x2 - (kq + lam) * x3 + rho * (kv + lam * kq) * vd_dot
     if form == "derived":
         body = common - lam * rho * kv * x1 + rho * (lam + kq) * vd_ddot + rho * jerk
     else:
         body = common - rho * kv * x1 + lam * rho * vd_ddot
-    return phys.iy * body - rates[0] * rates[2] * (phys.iz - phys.ix)
+    return phys.iy * body - p * r * (phys.iz - phys.ix)

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._guidance import wrap
+from jaxquad._vector import unstack
 
 
 class Costs(NamedTuple):
@@ -54,9 +55,9 @@ class FlightStats(NamedTuple):
 
 def cost_integrands(p, psi, ref):
     """d/dt of the three accumulators: ||e||^2, ||e_xy||^2, wrap(psi - chi_ref)^2, (3,)."""
-    e = p - ref.p
-    planar = e[0] ** 2 + e[1] ** 2
-    return jnp.stack([planar + e[2] ** 2, planar, wrap(psi - ref.chi) ** 2])
+    (px, py, pz), (rx, ry, rz) = unstack(p), unstack(ref.p)
+    planar = (px - rx) ** 2 + (py - ry) ** 2
+    return jnp.stack([planar + (pz - rz) ** 2, planar, wrap(psi - ref.chi) ** 2])
 
 
 def is_healthy(x, p, att, ref_p, config):

@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._trig import atan, atan2, cos, sin
+from jaxquad._vector import split, unstack
 
 
 class Kinematics(NamedTuple):
@@ -46,7 +47,7 @@ def vehicle_size(config) -> int:
 def kinematics(v, w, config) -> Kinematics:
     """Read a vehicle state (9,) or (12,)."""
     if config.plant == "nonholonomic":
-        x, y, z, speed, z_dot, th, th_dot, psi, psi_dot = v
+        x, y, z, speed, z_dot, th, th_dot, psi, psi_dot = unstack(v)
         vel = jnp.stack([speed * cos(psi), speed * sin(psi), z_dot])
         if config.wind_coupling == "air-relative":
             vel = vel + jnp.stack([w[0], w[1], jnp.zeros_like(w[0])])
@@ -55,7 +56,7 @@ def kinematics(v, w, config) -> Kinematics:
             jnp.stack([x, y, z]), vel, jnp.stack([zero, th, psi]),
             jnp.stack([zero, th_dot, psi_dot]), speed,
         )  # fmt: skip
-    p, vel, att, rates = v[0:3], v[3:6], v[6:9], v[9:12]
+    p, vel, att, rates = split(v, (3, 3, 3, 3))
     psi = att[2]
     u = _rigid_loop_velocity(vel, w, config)
     return Kinematics(p, vel, att, rates, u[0] * cos(psi) + u[1] * sin(psi))
@@ -160,7 +161,7 @@ def trim_residual(p0, ref0, w0, plant, config):
 
 def _rotation_rows(att):
     """The entries of R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler) as rows of scalars."""
-    phi, th, psi = att
+    phi, th, psi = unstack(att)
     cf, sf, ct, st, cp, sp = (
         cos(phi),
         sin(phi),
@@ -184,10 +185,10 @@ def rotation(att):
 def vehicle_derivative(v, u, w, phys, config):
     """d/dt of the vehicle state under inputs u (4,) and wind w (3,); ``phys`` is the
     plant's constants (docs/model.md §15)."""
-    u1, u2, u3, u4 = u
+    u1, u2, u3, u4 = unstack(u)
     m = phys.mass
     if config.plant == "nonholonomic":
-        _, _, _, speed, z_dot, th, th_dot, psi, psi_dot = v
+        _, _, _, speed, z_dot, th, th_dot, psi, psi_dot = unstack(v)
         c, s = cos(psi), sin(psi)
         if config.wind_coupling == "air-relative":
             x_dot, y_dot = speed * c + w[0], speed * s + w[1]
@@ -199,9 +200,9 @@ def vehicle_derivative(v, u, w, phys, config):
         return jnp.stack(
             [x_dot, y_dot, z_dot, speed_dot, z_ddot, th_dot, u3 / phys.iy, psi_dot, u4 / phys.iz]
         )  # eqs. 23, 25-26
-    vel, att, rates = v[3:6], v[6:9], v[9:12]
+    _, vel, att, rates = split(v, (3, 3, 3, 3))
     r = _rotation_rows(att)
-    rel = vel - w
+    rel = unstack(vel - w)
     # a_aero = -R D R^T (v - w), its products written out (a 3x3 dot is a separate kernel
     # per call on XLA:CPU; these fuse with the rest of the step)
     body = [(r[0][i] * rel[0] + r[1][i] * rel[1]) + r[2][i] * rel[2] for i in range(3)]
@@ -209,7 +210,7 @@ def vehicle_derivative(v, u, w, phys, config):
     a_aero = [-((r[j][0] * db[0] + r[j][1] * db[1]) + r[j][2] * db[2]) for j in range(3)]
     thrust = [u1 * r[j][2] / m + a_aero[j] for j in range(3)]
     acc = jnp.stack([thrust[0], thrust[1], thrust[2] - phys.gravity])  # eq. 20
-    phi_d, th_d, psi_d = rates
+    phi_d, th_d, psi_d = unstack(rates)
     ix, iy, iz = phys.ix, phys.iy, phys.iz
     ang = jnp.stack(
         [

@@ -6,14 +6,17 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxquad._vector import unstack
+
 
 def filter3(y, u, omega):
     """State y = (y, y_dot, y_ddot) (3,), input u: returns (d/dt y (3,), y_dddot).
 
     y_dddot = omega^3 (u - y) - 3 omega^2 y_dot - 3 omega y_ddot.
     """
-    jerk = omega**3 * (u - y[0]) - 3 * omega**2 * y[1] - 3 * omega * y[2]
-    return jnp.stack([y[1], y[2], jerk]), jerk
+    y0, y1, y2 = unstack(y)
+    jerk = omega**3 * (u - y0) - 3 * omega**2 * y1 - 3 * omega * y2
+    return jnp.stack([y1, y2, jerk]), jerk
 
 
 def filter3_rest(u0):
