@@ -152,3 +152,45 @@ def test_chunked_evaluation_equals_one_pass_bitwise():
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     with pytest.raises(ValueError, match="evaluate: chunk must be a positive integer"):
         jq.evaluate(GAINS, CFG1, winds, chunk=0)
+
+
+def _batch_reductions_in_scans(jaxpr, n, in_scan=False):
+    """reduce_sum equations inside scan bodies that sum over an axis of length n."""
+    from jax.extend import core
+
+    found = 0
+    for eqn in jaxpr.eqns:
+        if in_scan and eqn.primitive.name == "reduce_sum":
+            shape = eqn.invars[0].aval.shape
+            found += any(shape[a] == n for a in eqn.params["axes"])
+        inner = in_scan or eqn.primitive.name == "scan"
+        for v in eqn.params.values():
+            for sub in v if isinstance(v, (list, tuple)) else [v]:
+                if isinstance(sub, core.ClosedJaxpr):
+                    found += _batch_reductions_in_scans(sub.jaxpr, n, inner)
+                elif isinstance(sub, core.Jaxpr):
+                    found += _batch_reductions_in_scans(sub, n, inner)
+    return found
+
+
+def test_gradient_sums_the_batch_once_after_the_scan():
+    """The batch gradient equals the mean of the single-flight gradients (the unbatched
+    rollout, an independent path), and its reverse pass sums the gains' cotangents over
+    the batch only outside the scan: each flight carries its own copy of the gains
+    (docs/model.md §10). With the gains shared across the vmap, every step reduced them
+    over the batch."""
+    cfg = jq.Config(law=1, duration=0.64, dt=0.01)  # one noise block
+    winds = jq.wind_batch([1.0, 4.0, 7.0, 2.0, 5.0], [0], turbulence=0.2)  # 5 flights
+    n = winds.speed.shape[0]
+    grad = jax.grad(lambda g: jq.evaluate(g, cfg, winds).ise.mean())
+    assert _batch_reductions_in_scans(jax.make_jaxpr(grad)(GAINS).jaxpr, n) == 0
+    shared = jax.grad(lambda g: jax.vmap(lambda w: jq.rollout(g, cfg, w).ise)(winds).mean())
+    assert _batch_reductions_in_scans(jax.make_jaxpr(shared)(GAINS).jaxpr, n) > 0  # can fail
+    single = [
+        jax.grad(lambda g, i=i: jq.rollout(g, cfg, jax.tree.map(lambda a: a[i], winds)).ise)(GAINS)
+        for i in range(n)
+    ]
+    got = grad(GAINS)
+    for name in GAINS._fields:
+        want = np.mean([float(getattr(s, name)) for s in single])
+        assert float(getattr(got, name)) == pytest.approx(want, rel=1e-10, abs=1e-14), name

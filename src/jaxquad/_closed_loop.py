@@ -24,6 +24,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxquad import _vector
 from jaxquad._actuators import mix, motor_lag, rotor_commands
 from jaxquad._control import (
     altitude_thrust,
@@ -72,11 +73,8 @@ def state_size(config) -> int:
 
 
 def split(x, config) -> Blocks:
-    parts, start = [], 0
-    for size in _sizes(config):
-        parts.append(x[start : start + size])
-        start += size
-    return Blocks(*parts)
+    """The flat state (or derivative) cut into its blocks; absent blocks are empty."""
+    return Blocks(*_vector.split(x, _sizes(config)))
 
 
 def join(blocks) -> jax.Array:

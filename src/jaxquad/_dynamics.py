@@ -44,6 +44,11 @@ def vehicle_size(config) -> int:
     return 9 if config.plant == "nonholonomic" else 12
 
 
+def _rigid_blocks(v) -> tuple:
+    """The rigid body's state (12,) as (p, v, (phi, theta, psi), their rates), 3 each."""
+    return split(v, (3, 3, 3, 3))
+
+
 def kinematics(v, w, config) -> Kinematics:
     """Read a vehicle state (9,) or (12,)."""
     if config.plant == "nonholonomic":
@@ -56,7 +61,7 @@ def kinematics(v, w, config) -> Kinematics:
             jnp.stack([x, y, z]), vel, jnp.stack([zero, th, psi]),
             jnp.stack([zero, th_dot, psi_dot]), speed,
         )  # fmt: skip
-    p, vel, att, rates = split(v, (3, 3, 3, 3))
+    p, vel, att, rates = _rigid_blocks(v)
     psi = att[2]
     u = _rigid_loop_velocity(vel, w, config)
     return Kinematics(p, vel, att, rates, u[0] * cos(psi) + u[1] * sin(psi))
@@ -200,7 +205,7 @@ def vehicle_derivative(v, u, w, phys, config):
         return jnp.stack(
             [x_dot, y_dot, z_dot, speed_dot, z_ddot, th_dot, u3 / phys.iy, psi_dot, u4 / phys.iz]
         )  # eqs. 23, 25-26
-    _, vel, att, rates = split(v, (3, 3, 3, 3))
+    _, vel, att, rates = _rigid_blocks(v)
     r = _rotation_rows(att)
     rel = unstack(vel - w)
     # a_aero = -R D R^T (v - w), its products written out (a 3x3 dot is a separate kernel

@@ -69,8 +69,14 @@ def _evaluate_jit(gains, config, winds, nominal, plant, chunk=CHUNK):
     def one(g, w, p):
         return _simulate(g, config, w, nominal, p[0], False, p[1])[0]
 
+    def each(gains, winds, plant):
+        # a copy of the gains per flight: in reverse mode their cotangents then add up per
+        # flight in the scan's carry and are summed over the batch once, after the scan,
+        # not reduced across the batch in every step (docs/model.md §10)
+        gains = jax.tree.map(lambda g: jnp.broadcast_to(g, winds.speed.shape), gains)
+        return jax.vmap(one, in_axes=(0, 0, plant_axis))(gains, winds, plant)
+
     def over_winds(gains, winds, plant):
-        each = jax.vmap(one, in_axes=(None, 0, plant_axis))
         if jnp.ndim(gains.lambda_v) == 0:
             return each(gains, winds, plant)
         return jax.vmap(each, in_axes=(0, None, None))(gains, winds, plant)

@@ -141,7 +141,7 @@ def sincos(x):
 def _sincos_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
     s, c = sincos(x)
-    return (s, c), (c * dx, -s * dx)
+    return (s, c), (c * dx, -(s * dx))
 
 
 def sin(x):
