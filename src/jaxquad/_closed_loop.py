@@ -45,7 +45,6 @@ from jaxquad._dynamics import (
 from jaxquad._filters import filter3, filter3_rest
 from jaxquad._guidance import commanded_velocity, law2_delta0, speed_and_heading_input
 from jaxquad._paths import path_function, reference
-from jaxquad._trig import cos
 from jaxquad._wind import wind_at
 
 
@@ -119,17 +118,17 @@ def _roll(b, kin, w, nominal, config):
     u = loop_velocity(kin, w, config)
     air = air_velocity_xy(kin.vel, w)
     r = kin.rates[2] if config.lateral_rate == "measured" else b.heading[1]
-    phi_c = bank_command(kin.speed, u, air, kin.att, r, nominal, config)
+    phi_c = bank_command(kin.speed, u, air, kin.att, r, nominal, config, kin.trig)
     return roll_torque(kin.att, kin.rates, nominal, config, phi_c)
 
 
 def _demand(b, kin, ref, w, jerk, gains, nominal, config):
     """The controller's u_c = (u1, u2, u3, u4) (docs/model.md §7, §16)."""
     zeta = b.zeta[0] if config.altitude_ki > 0 else None
-    u1 = altitude_thrust(kin.p[2], kin.vel[2], ref, kin.att, nominal, config, zeta)
+    u1 = altitude_thrust(kin.p[2], kin.vel[2], ref, kin.trig[1], nominal, config, zeta)
     u2 = _roll(b, kin, w, nominal, config) if config.plant == "rigid-body" else 0 * u1
     # the forward force is u1 sin(theta) cos(phi): rho = m / (u1 cos phi) with the loop
-    u1_fwd = u1 if config.lateral == "none" else u1 * cos(kin.att[0])
+    u1_fwd = u1 if config.lateral == "none" else u1 * kin.trig[1][0]
     u3 = ii_pitch_torque(
         kin.speed, kin.att, kin.rates, u1_fwd, b.speed, jerk, gains, nominal, config.ii_form
     )
@@ -182,7 +181,7 @@ def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None):
         u, rotor_dot = act, b.rotors
     zeta_dot = (kin.p[2:3] - ref.p[2:3]) if config.altitude_ki > 0 else b.zeta
     db = Blocks(
-        vehicle_derivative(b.vehicle, u, w, plant, config),
+        vehicle_derivative(b.vehicle, u, w, plant, config, kin.trig),
         rotor_dot,
         cmd.eps if config.law == 2 else jnp.zeros_like(cmd.eps),
         zeta_dot,

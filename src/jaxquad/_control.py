@@ -16,25 +16,27 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxquad._dynamics import attitude_trig
 from jaxquad._guidance import wrap
-from jaxquad._trig import atan, cos, sin
+from jaxquad._trig import atan
 from jaxquad._vector import unstack
 
 
-def altitude_thrust(z, z_dot, ref, att, phys, config, zeta=None):
+def altitude_thrust(z, z_dot, ref, cos_att, phys, config, zeta=None):
     """u1 = m (g + z_ref_ddot - kd_z (z_dot - z_ref_dot) - kp_z (z - z_ref) - k_i zeta)
     / (cphi ctheta), with cphi ctheta floored at ``cos_floor`` and u1 clipped to
     [min_g, max_g] m g (docs/model.md §7); ``zeta`` = integral of (z - z_ref), with
-    k_i = ``altitude_ki`` (docs/model.md §16; None without the integral)."""
+    k_i = ``altitude_ki`` (docs/model.md §16; None without the integral); ``cos_att`` =
+    (cos phi, cos theta, cos psi)."""
     m, g = phys.mass, phys.gravity
     acc = g + ref.a[2] - config.kd_z * (z_dot - ref.v[2]) - config.kp_z * (z - ref.p[2])
     if zeta is not None:
         acc = acc - config.altitude_ki * zeta
-    tilt = jnp.maximum(cos(att[0]) * cos(att[1]), config.cos_floor)
+    tilt = jnp.maximum(cos_att[0] * cos_att[1], config.cos_floor)
     return jnp.clip(m * acc / tilt, config.thrust_min_g * m * g, config.thrust_max_g * m * g)
 
 
-def bank_command(speed, u, air_xy, att, turn_rate, phys, config):
+def bank_command(speed, u, air_xy, att, turn_rate, phys, config, trig=None):
     """phi_c of the side-slip loop (docs/model.md §7), with h = (cos psi, sin psi) and
     l = (-sin psi, cos psi) (the left of the heading):
 
@@ -45,7 +47,7 @@ def bank_command(speed, u, air_xy, att, turn_rate, phys, config):
     ``speed`` V = u . h; ``u`` (2,) the velocity the loops act on; ``air_xy`` (2,) the
     air velocity (v - w)_xy, whose side-slip the drag feed-forward cancels; ``turn_rate``
     r (psi_dot or chi_d_dot, ``lateral_rate``). A left turn (r > 0) banks phi_c < 0."""
-    c, s = cos(att[2]), sin(att[2])
+    (_, _, s), (_, ct, c) = attitude_trig(*unstack(att)) if trig is None else trig
     v_lat = -s * u[0] + c * u[1]
     v_lat_air = -s * air_xy[0] + c * air_xy[1]
     a_lat = (
@@ -53,7 +55,7 @@ def bank_command(speed, u, air_xy, att, turn_rate, phys, config):
         + config.lateral_drag_ff * phys.drag_y * v_lat_air
         - config.lateral_gain * v_lat
     )
-    phi_c = -atan(a_lat * cos(att[1]) / phys.gravity)
+    phi_c = -atan(a_lat * ct / phys.gravity)
     return jnp.clip(phi_c, -config.bank_limit, config.bank_limit)
 
 

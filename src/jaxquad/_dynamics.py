@@ -22,7 +22,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad._trig import atan, atan2, cos, sin
+from jaxquad._trig import atan, atan2, cos, sin, sincos
 from jaxquad._vector import split, unstack
 
 
@@ -30,7 +30,9 @@ class Kinematics(NamedTuple):
     """What guidance, control and the cost read from a vehicle state (all unbatched).
 
     p (3,) [m]; vel (3,) inertial velocity [m/s]; att (3,) = (phi, theta, psi);
-    rates (3,) Euler-angle rates [rad/s]; speed: the controller's forward speed [m/s].
+    rates (3,) Euler-angle rates [rad/s]; speed: the controller's forward speed [m/s];
+    trig: (sin, cos) of att, each a tuple (phi, theta, psi) of scalars, computed once per
+    state for everything that reads the attitude (docs/model.md §10).
     """
 
     p: jax.Array
@@ -38,6 +40,7 @@ class Kinematics(NamedTuple):
     att: jax.Array
     rates: jax.Array
     speed: jax.Array
+    trig: tuple
 
 
 def vehicle_size(config) -> int:
@@ -49,22 +52,29 @@ def _rigid_blocks(v) -> tuple:
     return split(v, (3, 3, 3, 3))
 
 
+def attitude_trig(phi, th, psi) -> tuple:
+    """((sin phi, sin theta, sin psi), (cos phi, cos theta, cos psi))."""
+    sc = [sincos(a) for a in (phi, th, psi)]
+    return tuple(a for a, _ in sc), tuple(b for _, b in sc)
+
+
 def kinematics(v, w, config) -> Kinematics:
     """Read a vehicle state (9,) or (12,)."""
     if config.plant == "nonholonomic":
         x, y, z, speed, z_dot, th, th_dot, psi, psi_dot = unstack(v)
-        vel = jnp.stack([speed * cos(psi), speed * sin(psi), z_dot])
+        zero = jnp.zeros_like(th)
+        trig = attitude_trig(zero, th, psi)
+        vel = jnp.stack([speed * trig[1][2], speed * trig[0][2], z_dot])
         if config.wind_coupling == "air-relative":
             vel = vel + jnp.stack([w[0], w[1], jnp.zeros_like(w[0])])
-        zero = jnp.zeros_like(th)
         return Kinematics(
             jnp.stack([x, y, z]), vel, jnp.stack([zero, th, psi]),
-            jnp.stack([zero, th_dot, psi_dot]), speed,
+            jnp.stack([zero, th_dot, psi_dot]), speed, trig,
         )  # fmt: skip
     p, vel, att, rates = _rigid_blocks(v)
-    psi = att[2]
+    trig = attitude_trig(*unstack(att))
     u = _rigid_loop_velocity(vel, w, config)
-    return Kinematics(p, vel, att, rates, u[0] * cos(psi) + u[1] * sin(psi))
+    return Kinematics(p, vel, att, rates, u[0] * trig[1][2] + u[1] * trig[0][2], trig)
 
 
 def air_velocity_xy(vel, w):
@@ -96,8 +106,8 @@ def loop_velocity(kin: Kinematics, w, config):
         return kin.vel[:2]
     if config.plant == "rigid-body":
         return _rigid_loop_velocity(kin.vel, w, config)
-    psi = kin.att[2]
-    return kin.speed * jnp.stack([cos(psi), sin(psi)])
+    (_, _, s), (_, _, c) = kin.trig
+    return kin.speed * jnp.stack([c, s])
 
 
 def start_vehicle(p0, ref0, w0, plant, config):
@@ -164,17 +174,10 @@ def trim_residual(p0, ref0, w0, plant, config):
     return jnp.stack([a[0] * c + a[1] * s, -a[0] * s + a[1] * c, a[2]])
 
 
-def _rotation_rows(att):
-    """The entries of R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler) as rows of scalars."""
-    phi, th, psi = unstack(att)
-    cf, sf, ct, st, cp, sp = (
-        cos(phi),
-        sin(phi),
-        cos(th),
-        sin(th),
-        cos(psi),
-        sin(psi),
-    )
+def _rotation_rows(att, trig=None):
+    """The entries of R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler) as rows of scalars;
+    ``trig``: :func:`attitude_trig` of att, if already computed."""
+    (sf, st, sp), (cf, ct, cp) = attitude_trig(*unstack(att)) if trig is None else trig
     return (
         (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf),
         (sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf),
@@ -187,26 +190,29 @@ def rotation(att):
     return jnp.array(_rotation_rows(att))
 
 
-def vehicle_derivative(v, u, w, phys, config):
+def vehicle_derivative(v, u, w, phys, config, trig=None):
     """d/dt of the vehicle state under inputs u (4,) and wind w (3,); ``phys`` is the
-    plant's constants (docs/model.md §15)."""
+    plant's constants (docs/model.md §15); ``trig``: :func:`attitude_trig` of the state's
+    attitude, if already computed (the closed loop passes its :class:`Kinematics`')."""
     u1, u2, u3, u4 = unstack(u)
     m = phys.mass
     if config.plant == "nonholonomic":
         _, _, _, speed, z_dot, th, th_dot, psi, psi_dot = unstack(v)
-        c, s = cos(psi), sin(psi)
+        if trig is None:
+            trig = attitude_trig(jnp.zeros_like(th), th, psi)
+        (_, st, s), (_, ct, c) = trig
         if config.wind_coupling == "air-relative":
             x_dot, y_dot = speed * c + w[0], speed * s + w[1]
-            speed_dot = u1 * sin(th) / m - phys.drag_x * speed
+            speed_dot = u1 * st / m - phys.drag_x * speed
         else:  # eq. 26 with drag on the air-relative speed along the heading
             x_dot, y_dot = speed * c, speed * s
-            speed_dot = u1 * sin(th) / m - phys.drag_x * (speed - (w[0] * c + w[1] * s))
-        z_ddot = -phys.gravity + u1 * cos(th) / m - phys.drag_z * (z_dot - w[2])
+            speed_dot = u1 * st / m - phys.drag_x * (speed - (w[0] * c + w[1] * s))
+        z_ddot = -phys.gravity + u1 * ct / m - phys.drag_z * (z_dot - w[2])
         return jnp.stack(
             [x_dot, y_dot, z_dot, speed_dot, z_ddot, th_dot, u3 / phys.iy, psi_dot, u4 / phys.iz]
         )  # eqs. 23, 25-26
     _, vel, att, rates = _rigid_blocks(v)
-    r = _rotation_rows(att)
+    r = _rotation_rows(att, trig)
     rel = unstack(vel - w)
     # a_aero = -R D R^T (v - w), its products written out (a 3x3 dot is a separate kernel
     # per call on XLA:CPU; these fuse with the rest of the step)
