@@ -15,7 +15,13 @@ from jaxquad import _actuators as act
 from jaxquad._closed_loop import _commands, control_demand, split
 from jaxquad._config import FLIGHT_PRESET
 from jaxquad._control import bank_command, ii_pitch_torque
-from jaxquad._dynamics import kinematics, start_vehicle, trim_residual, vehicle_derivative
+from jaxquad._dynamics import (
+    attitude_trig,
+    kinematics,
+    start_vehicle,
+    trim_residual,
+    vehicle_derivative,
+)
 from jaxquad._io import read_gains
 from jaxquad._paths import path_function, reference
 from jaxquad.cli import main as cli_main
@@ -70,7 +76,7 @@ def test_exact_coordinated_turn(speed, radius):
 def test_left_turn_banks_left_wing_down_and_the_mixer_rolls_it():
     cfg = jq.Config(plant="rigid-body", lateral="ground")
     nominal = cfg.physical(F64)
-    att = jnp.asarray([0.0, 0.1, 0.3], F64)
+    att = attitude_trig(*jnp.asarray([0.0, 0.1, 0.3], F64))
     u = jnp.asarray([2.0 * math.cos(0.3), 2.0 * math.sin(0.3)], F64)
     left = float(bank_command(2.0, u, u, att, jnp.asarray(0.5, F64), nominal, cfg))
     right = float(bank_command(2.0, u, u, att, jnp.asarray(-0.5, F64), nominal, cfg))
@@ -86,7 +92,11 @@ def test_bank_command_never_exceeds_the_limit():
     cfg = jq.Config(plant="rigid-body", lateral="air", wind_coupling="air-relative", bank_limit=0.4)
     nominal = cfg.physical(F64)
     rng = np.random.default_rng(0)
-    f = jax.jit(jax.vmap(lambda v, u, a, att, r: bank_command(v, u, a, att, r, nominal, cfg)))
+    f = jax.jit(
+        jax.vmap(
+            lambda v, u, a, att, r: bank_command(v, u, a, attitude_trig(*att), r, nominal, cfg)
+        )
+    )
     n = 4000
     phi_c = f(
         jnp.asarray(rng.normal(0, 20, n)), jnp.asarray(rng.normal(0, 20, (n, 2))),

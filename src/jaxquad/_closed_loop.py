@@ -118,7 +118,7 @@ def _roll(b, kin, w, nominal, config):
     u = loop_velocity(kin, w, config)
     air = air_velocity_xy(kin.vel, w)
     r = kin.rates[2] if config.lateral_rate == "measured" else b.heading[1]
-    phi_c = bank_command(kin.speed, u, air, kin.att, r, nominal, config, kin.trig)
+    phi_c = bank_command(kin.speed, u, air, kin.trig, r, nominal, config)
     return roll_torque(kin.att, kin.rates, nominal, config, phi_c)
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxquad._dynamics import attitude_trig
 from jaxquad._guidance import wrap
 from jaxquad._trig import atan
 from jaxquad._vector import unstack
@@ -36,7 +35,7 @@ def altitude_thrust(z, z_dot, ref, cos_att, phys, config, zeta=None):
     return jnp.clip(m * acc / tilt, config.thrust_min_g * m * g, config.thrust_max_g * m * g)
 
 
-def bank_command(speed, u, air_xy, att, turn_rate, phys, config, trig=None):
+def bank_command(speed, u, air_xy, trig, turn_rate, phys, config):
     """phi_c of the side-slip loop (docs/model.md §7), with h = (cos psi, sin psi) and
     l = (-sin psi, cos psi) (the left of the heading):
 
@@ -46,8 +45,9 @@ def bank_command(speed, u, air_xy, att, turn_rate, phys, config, trig=None):
 
     ``speed`` V = u . h; ``u`` (2,) the velocity the loops act on; ``air_xy`` (2,) the
     air velocity (v - w)_xy, whose side-slip the drag feed-forward cancels; ``turn_rate``
-    r (psi_dot or chi_d_dot, ``lateral_rate``). A left turn (r > 0) banks phi_c < 0."""
-    (_, _, s), (_, ct, c) = attitude_trig(*unstack(att)) if trig is None else trig
+    r (psi_dot or chi_d_dot, ``lateral_rate``); ``trig``: the attitude's
+    :func:`~jaxquad._dynamics.attitude_trig`. A left turn (r > 0) banks phi_c < 0."""
+    (_, _, s), (_, ct, c) = trig
     v_lat = -s * u[0] + c * u[1]
     v_lat_air = -s * air_xy[0] + c * air_xy[1]
     a_lat = (

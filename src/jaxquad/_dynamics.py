@@ -64,7 +64,8 @@ def kinematics(v, w, config) -> Kinematics:
         x, y, z, speed, z_dot, th, th_dot, psi, psi_dot = unstack(v)
         zero = jnp.zeros_like(th)
         trig = attitude_trig(zero, th, psi)
-        vel = jnp.stack([speed * trig[1][2], speed * trig[0][2], z_dot])
+        (_, _, sp), (_, _, cp) = trig
+        vel = jnp.stack([speed * cp, speed * sp, z_dot])
         if config.wind_coupling == "air-relative":
             vel = vel + jnp.stack([w[0], w[1], jnp.zeros_like(w[0])])
         return Kinematics(
@@ -73,8 +74,9 @@ def kinematics(v, w, config) -> Kinematics:
         )  # fmt: skip
     p, vel, att, rates = _rigid_blocks(v)
     trig = attitude_trig(*unstack(att))
+    (_, _, sp), (_, _, cp) = trig
     u = _rigid_loop_velocity(vel, w, config)
-    return Kinematics(p, vel, att, rates, u[0] * trig[1][2] + u[1] * trig[0][2], trig)
+    return Kinematics(p, vel, att, rates, u[0] * cp + u[1] * sp, trig)
 
 
 def air_velocity_xy(vel, w):
@@ -174,10 +176,10 @@ def trim_residual(p0, ref0, w0, plant, config):
     return jnp.stack([a[0] * c + a[1] * s, -a[0] * s + a[1] * c, a[2]])
 
 
-def _rotation_rows(att, trig=None):
-    """The entries of R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler) as rows of scalars;
-    ``trig``: :func:`attitude_trig` of att, if already computed."""
-    (sf, st, sp), (cf, ct, cp) = attitude_trig(*unstack(att)) if trig is None else trig
+def _rotation_rows(trig):
+    """The entries of R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler) as rows of scalars, from
+    the attitude's :func:`attitude_trig`."""
+    (sf, st, sp), (cf, ct, cp) = trig
     return (
         (cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf),
         (sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf),
@@ -187,7 +189,7 @@ def _rotation_rows(att, trig=None):
 
 def rotation(att):
     """Body-to-inertial rotation R = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler), (3, 3)."""
-    return jnp.array(_rotation_rows(att))
+    return jnp.array(_rotation_rows(attitude_trig(*unstack(att))))
 
 
 def vehicle_derivative(v, u, w, phys, config, trig=None):
@@ -212,7 +214,7 @@ def vehicle_derivative(v, u, w, phys, config, trig=None):
             [x_dot, y_dot, z_dot, speed_dot, z_ddot, th_dot, u3 / phys.iy, psi_dot, u4 / phys.iz]
         )  # eqs. 23, 25-26
     _, vel, att, rates = _rigid_blocks(v)
-    r = _rotation_rows(att, trig)
+    r = _rotation_rows(attitude_trig(*unstack(att)) if trig is None else trig)
     rel = unstack(vel - w)
     # a_aero = -R D R^T (v - w), its products written out (a 3x3 dot is a separate kernel
     # per call on XLA:CPU; these fuse with the rest of the step)
