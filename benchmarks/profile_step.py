@@ -44,11 +44,16 @@ def hlo_summary(hlo: str) -> dict:
     }
 
 
-def trace_summary(run, steps: int, tmp: str) -> tuple[int, float, list]:
+RUNTIME = ("$", "Thunk", "while", "Pjit", "PjRt")  # trace events that are not kernels
+
+
+def trace_events(run, tmp: str, calls: int = 3):
+    """Summed duration [ns] and count of each trace event name over ``calls`` runs of
+    ``run`` (XLA_FLAGS must hold ``--xla_cpu_enable_xprof_traceme=true``)."""
     import jax
 
     jax.profiler.start_trace(tmp)
-    for _ in range(3):
+    for _ in range(calls):
         run()
     jax.profiler.stop_trace()
     pd = jax.profiler.ProfileData.from_file(glob.glob(f"{tmp}/**/*.xplane.pb", recursive=True)[-1])
@@ -58,9 +63,13 @@ def trace_summary(run, steps: int, tmp: str) -> tuple[int, float, list]:
             for ev in line.events:
                 tot[ev.name] += ev.duration_ns
                 cnt[ev.name] += 1
+    return tot, cnt
+
+
+def trace_summary(run, steps: int, tmp: str) -> tuple[int, float, list]:
+    tot, cnt = trace_events(run, tmp)
     calls = 3 * steps
-    runtime = ("$", "Thunk", "while", "Pjit", "PjRt")
-    kernels = [k for k in tot if cnt[k] >= calls and not k.startswith(runtime)]
+    kernels = [k for k in tot if cnt[k] >= calls and not k.startswith(RUNTIME)]
     kernels.sort(key=lambda k: -tot[k])
     per_step = sum(tot[k] for k in kernels) / calls / 1e3
     return len(kernels), per_step, [(k, tot[k] / calls / 1e3, cnt[k] // calls) for k in kernels]

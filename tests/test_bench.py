@@ -334,7 +334,22 @@ ENTRY %main (x: f32[4]) -> f32[4] {
   ROOT %r = f32[4]{0} get-tuple-element(%w), index=1
 }
 """.replace("TRIP", '{"known_trip_count":{"n":"64"}}')
-    ((trip, body, hist),) = profile_grad.loops(text)
+    ((trip, body, hist, copies),) = profile_grad.loops(text)
     assert (trip, body) == (64, "body")
     assert hist == {"fusion:pad": 1, "sine": 2}  # the tuple and parameter launch nothing
+    assert copies == {}
+    copying = text.replace(
+        "ROOT %t = (s32[], f32[4]{0}) tuple(%p, %c)",
+        "%d = f32[4]{0} copy(%c)\n  ROOT %t = (s32[], f32[4]{0}) tuple(%p, %d)",
+    )
+    ((_, _, hist, copies),) = profile_grad.loops(copying)
+    assert hist["copy"] == 1 and copies == {"f32[4]": 1}  # copies are listed by shape
     assert profile_grad.main(["--batch", "0"]) == 2
+    assert profile_grad.main(["--trace-steps", "0"]) == 2
+
+
+def test_digest_rejects_a_bad_batch(capsys):
+    from benchmarks import digest
+
+    assert digest.main(["--batch", "0"]) == 2
+    assert capsys.readouterr().err.strip() == "digest: --batch must be >= 1"
