@@ -109,15 +109,14 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
 
     import jaxquad as jq
-    from jaxquad._evaluate import _evaluate_jit
+    from jaxquad._evaluate import lower
 
     cfg = jq.Config(duration=args.steps * 0.005)
     g = jq.Gains.paper(jnp.float32)
     w = jq.wind_batch([5.0], range(args.batch), turbulence=0.2)
-    nominal, plant = cfg.physical(jnp.float32), cfg.plant_physical(None, jnp.float32)
     if args.loop:
         return _loop(lambda: jax.block_until_ready(jq.evaluate(g, cfg, w).ise), args.loop)
-    hlo = _evaluate_jit.lower(g, cfg, w, nominal, (plant, None)).compile().as_text()
+    hlo = lower(g, cfg, w).compile().as_text()
     h = hlo_summary(hlo)
     print(f"jaxquad {jq.__file__}, {jax.device_count()} device(s), batch {args.batch}, float32")
     print(f"inner scan body (one RK4 step): {h['instructions']} HLO instructions, "

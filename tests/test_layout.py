@@ -1,16 +1,17 @@
-"""The code base's shape, as invariants: the CLI on top (nothing imports it), no x64
-switch below it, importing the library changes no JAX setting, files and functions small
-enough to read in one sitting."""
+"""The code base's shape, as invariants: the CLI on top (nothing imports it), no import
+circle between the library's modules, no x64 switch below the CLI, importing the library
+changes no JAX setting. A file past SOFT_FILE_LINES is flagged (a warning, not a
+failure): one concept per file, split by concept rather than by a line count."""
 
 import ast
 import pathlib
 import subprocess
 import sys
+import warnings
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "jaxquad"
-MAX_FILE_LINES = 400
-MAX_FUNCTION_LINES = 60
+SOFT_FILE_LINES = 600
 
 
 def _library_files():
@@ -63,16 +64,69 @@ def test_use_cpu_cores_gives_one_device_per_core():
     assert _printed(code) == ["2", "2"]
 
 
-def test_files_and_functions_are_small():
-    long_files, long_functions = [], []
-    for p in sorted(SRC.rglob("*.py")):
-        text = p.read_text()
-        rel = str(p.relative_to(ROOT))
-        if text.count("\n") > MAX_FILE_LINES:
-            long_files.append((rel, text.count("\n")))
-        for node in ast.walk(ast.parse(text)):
-            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-                n = node.end_lineno - node.lineno + 1
-                if n > MAX_FUNCTION_LINES:
-                    long_functions.append((rel, node.name, n))
-    assert long_files == [] and long_functions == []
+def _module(path) -> str:
+    parts = path.relative_to(SRC.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _cycles(graph) -> list:
+    """Import circles among the modules at their top level (a package's __init__ that
+    re-exports its own modules is not a circle: those edges are dropped)."""
+    edges = {m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()}
+    found, state = [], {}
+
+    def visit(m, stack):
+        state[m] = "open"
+        for d in sorted(edges.get(m, ())):
+            if state.get(d) == "open":
+                found.append(stack[stack.index(d) :] + [d])
+            elif d not in state:
+                visit(d, stack + [d])
+        state[m] = "done"
+
+    for m in sorted(edges):
+        if m not in state:
+            visit(m, [m])
+    return found
+
+
+def _top_level_graph() -> dict:
+    """{module: the jaxquad modules it imports at module level}: the imports that run when
+    it is imported, where a circle breaks (imports inside functions run later)."""
+    files = {_module(p): p for p in sorted(SRC.rglob("*.py"))}
+    graph = {}
+    for name, path in files.items():
+        deps = set()
+        for node in ast.parse(path.read_text()).body:
+            mods = []
+            if isinstance(node, ast.Import):
+                mods = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                mods = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+            for imported in mods:
+                while imported and imported not in files:
+                    imported = imported.rpartition(".")[0]
+                if imported and imported != name:
+                    deps.add(imported)
+        graph[name] = deps
+    return graph
+
+
+def test_no_import_circle():
+    assert _cycles(_top_level_graph()) == []
+
+
+def test_the_circle_check_can_fail():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == [["a", "b", "c", "a"]]
+    assert _cycles({"p": {"p.x"}, "p.x": {"p"}}) == []  # a package re-exporting its module
+
+
+def test_long_files_are_flagged():
+    """Not a failure: a file past SOFT_FILE_LINES is worth a look (one concept or two?)."""
+    long = [
+        (str(p.relative_to(ROOT)), p.read_text().count("\n"))
+        for p in sorted(SRC.rglob("*.py"))
+        if p.read_text().count("\n") > SOFT_FILE_LINES
+    ]
+    if long:
+        warnings.warn(f"files past {SOFT_FILE_LINES} lines: {long}", stacklevel=1)

@@ -17,9 +17,8 @@ winds = jq.wind_batch([1.0, 5.0], [0, 1, 2], turbulence=0.2)   # 6 flights
 odd = jq.wind_batch([5.0], [0, 1, 2])                            # 3 flights: padded
 gains = jq.Gains.paper()
 c = jq.evaluate(gains, cfg, winds)
-shards = [s.data.shape for s in jq._evaluate._evaluate_jit(
-    gains, cfg, jq._evaluate._pad_to_devices(winds, 6), cfg.physical(), (cfg.physical(), None)
-    ).ise.addressable_shards]
+shards = [s.data.shape for s in jq._evaluate.lower(gains, cfg, winds).compile()(
+    *jq._evaluate._call(gains, cfg, winds, None, None, 1024)[0]).ise.addressable_shards]
 plants = jq.scaled_physical(cfg.physical(), jnp.linspace(0.8, 1.2, 3), jnp.linspace(0.6, 1.6, 3))
 grad = jax.grad(lambda g: jq.evaluate(g, cfg, winds).ise.mean())(gains)
 print(json.dumps({"devices": jax.device_count(), "sharded": batch_mesh() is not None,

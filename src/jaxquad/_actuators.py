@@ -126,20 +126,22 @@ def delay_init(u0, rows: int):
     return jnp.broadcast_to(u0, (rows, *jnp.shape(u0)))
 
 
-def delay_push(buffer, k, u, steps=None):
+def delay_push(buffer, k, u, steps=None, store=True):
     """At step k, store demand u and return (the demand of step k - n_d, new buffer).
 
     ``steps``: None, n_d = the buffer's rows (the Config's own delay: the row read is the
     one overwritten); or the delay n_d, a traced integer in [0, rows - 1], for a buffer of
     :func:`delay_rows` ``(n_max, traced=True)``. With an empty buffer (no delay line) the
     demand passes straight through; before step n_d the output is the buffer's initial
-    content u_c(x(0)).
+    content u_c(x(0)). ``store`` (a boolean, traced or not): False leaves the buffer as
+    it is (a step past the grid); only the row written is selected, not the whole line.
     """
     rows = buffer.shape[0]
     if rows == 0:
         return u, buffer
+    i = k % rows
+    row = u if store is True else jnp.where(store, u, buffer[i])
     if steps is None:
-        i = k % rows
-        return buffer[i], buffer.at[i].set(u)
-    buffer = buffer.at[k % rows].set(u)
+        return buffer[i], buffer.at[i].set(row)
+    buffer = buffer.at[i].set(row)
     return buffer[(k - steps) % rows], buffer

@@ -43,7 +43,13 @@ from jaxquad._dynamics import (
     vehicle_size,
 )
 from jaxquad._filters import filter3, filter3_rest
-from jaxquad._guidance import commanded_velocity, law2_delta0, speed_and_heading_input
+from jaxquad._guidance import (
+    commanded_velocity,
+    guidance_rate,
+    law1_q0,
+    law2_delta0,
+    speed_and_heading_input,
+)
 from jaxquad._paths import path_function, reference
 from jaxquad._wind import wind_at
 
@@ -104,7 +110,7 @@ class _Commands(NamedTuple):
 
 def _commands(b, kin, ref, gains, delta0, config) -> _Commands:
     eps = kin.p[:2] - ref.p[:2]
-    v_c = commanded_velocity(eps, b.q, ref, gains, delta0, config.law, config.law2_a_form)
+    v_c = commanded_velocity(eps, b.q, ref, gains, delta0, config)
     speed_in, heading_in = speed_and_heading_input(v_c, b.heading[0], config.v_min)
     speed_dot, jerk = filter3(b.speed, speed_in, config.filter_bandwidth)
     heading_dot, _ = filter3(b.heading, heading_in, config.filter_bandwidth)
@@ -130,16 +136,25 @@ def _demand(b, kin, ref, w, jerk, gains, nominal, config):
     # the forward force is u1 sin(theta) cos(phi): rho = m / (u1 cos phi) with the loop
     u1_fwd = u1 if config.lateral == "none" else u1 * kin.trig[1][0]
     u3 = ii_pitch_torque(
-        kin.speed, kin.att, kin.rates, u1_fwd, b.speed, jerk, gains, nominal, config.ii_form
+        kin.speed,
+        kin.att,
+        kin.rates,
+        u1_fwd,
+        b.speed,
+        jerk,
+        gains,
+        nominal,
+        config.ii_form,
+        config.ii_drag == "nominal",
     )
     u4 = yaw_torque(kin.att, kin.rates, b.heading, nominal, config)
     return jnp.stack([u1, u2, u3, u4])
 
 
-def control_demand(b, ref, w, gains, nominal, delta0, config):
+def control_demand(b, ref, w, gains, nominal, delta0, config, once=None):
     """u_c (4,) at the state's :class:`Blocks` ``b``: what a sampled controller computes at
-    a step's start."""
-    kin = kinematics(b.vehicle, w, config)
+    a step's start (``once``: see :func:`block_field`)."""
+    kin = kinematics(b.vehicle, w, config, once)
     cmd = _commands(b, kin, ref, gains, delta0, config)
     return _demand(b, kin, ref, w, cmd.jerk, gains, nominal, config)
 
@@ -163,10 +178,13 @@ def field(x, ref, w, gains, nominal, plant, delta0, config, hold=None):
     return join(db), sig
 
 
-def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None):
+def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None, once=None):
     """:func:`field` on the state's :class:`Blocks`, returning the derivative's Blocks:
-    what the RK4 scan integrates, so no flat state is split or joined in its loop."""
-    kin = kinematics(b.vehicle, w, config)
+    what the RK4 scan integrates, so no flat state is split or joined in its loop.
+    ``once``: a run-time one (:func:`jaxquad._vector.computed_once`): the values that many
+    kernels read (the attitude's trig, the rigid body's body-frame drag) are then computed
+    once per state; the results are the same bit for bit (docs/model.md §10)."""
+    kin = kinematics(b.vehicle, w, config, once)
     cmd = _commands(b, kin, ref, gains, delta0, config)
     if config.control == "sampled":
         if hold is None:
@@ -181,9 +199,9 @@ def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None):
         u, rotor_dot = act, b.rotors
     zeta_dot = (kin.p[2:3] - ref.p[2:3]) if config.altitude_ki > 0 else b.zeta
     db = Blocks(
-        vehicle_derivative(b.vehicle, u, w, plant, config, kin.trig),
+        vehicle_derivative(b.vehicle, u, w, plant, config, kin.trig, once),
         rotor_dot,
-        cmd.eps if config.law == 2 else jnp.zeros_like(cmd.eps),
+        guidance_rate(cmd.eps, b.q, ref, gains, config),
         zeta_dot,
         cmd.speed_dot,
         cmd.heading_dot,
@@ -208,17 +226,18 @@ def start_state(ref0, w0, gains, config, dtype, plant):
     psi0 = kin.att[2]
     eps0 = kin.p[:2] - ref0.p[:2]
     zeros2 = jnp.zeros(2, dtype)
-    delta0 = (
-        law2_delta0(eps0, loop_velocity(kin, w0, config), ref0, gains, config.law2_start)
-        if config.law == 2
-        else zeros2
-    )
-    v_c0 = commanded_velocity(eps0, zeros2, ref0, gains, delta0, config.law)
+    v_loop0 = loop_velocity(kin, w0, config)
+    if config.law == 2:
+        delta0 = law2_delta0(eps0, v_loop0, ref0, gains, config.law2_start)
+        q0 = zeros2
+    else:
+        delta0, q0 = zeros2, law1_q0(eps0, v_loop0, ref0, gains, config.law1_start)
+    v_c0 = commanded_velocity(eps0, q0, ref0, gains, delta0, config)
     speed0, heading0 = speed_and_heading_input(v_c0, psi0, config.v_min)
     rotors = jnp.full((4 if config.actuators == "rotors" else 0,), u1_0 / 4, dtype)
     zeta = jnp.zeros((1 if config.altitude_ki > 0 else 0,), dtype)
     h0 = heading0 if config.start == "trim" else psi0
-    blocks = (vehicle, rotors, zeros2, zeta, filter3_rest(speed0), filter3_rest(h0))
+    blocks = (vehicle, rotors, q0, zeta, filter3_rest(speed0), filter3_rest(h0))
     return join([*blocks, jnp.zeros(3, dtype)]), delta0
 
 

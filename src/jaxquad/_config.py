@@ -24,6 +24,9 @@ LAWS = (1, 2)
 II_FORMS = ("derived", "paper")
 LAW2_STARTS = ("reference", "bumpless")
 LAW2_A_FORMS = ("derived", "paper")
+LAW2_INTEGRALS = ("paper", "exact")
+LAW1_STARTS = ("reference", "bumpless")
+II_DRAGS = ("none", "nominal")
 BUILTIN_PATHS = ("helix", "figure8", "line")
 STARTS = ("hover", "trim")
 ACTUATORS = ("ideal", "rotors")
@@ -38,6 +41,8 @@ FLIGHT_PRESET = {
     "wind_coupling": "air-relative",
     "start": "trim",
     "law2_start": "bumpless",
+    "law2_integral": "exact",
+    "law1_start": "bumpless",
     "actuators": "rotors",
     "control": "sampled",
     "delay": 0.02,
@@ -147,6 +152,10 @@ class Config:
     ii_form: str = "derived"
     law2_start: str = "reference"
     law2_a_form: str = "derived"
+    law2_integral: str = "paper"
+    law1_start: str = "reference"
+    law1_fade: float = 2.0
+    ii_drag: str = "none"
     # flight scenario, docs/model.md §12-16 (defaults keep the idealised loop exactly)
     start: str = "hover"
     actuators: str = "ideal"
@@ -203,6 +212,10 @@ class Config:
         _choice("ii_form", self.ii_form, II_FORMS)
         _choice("law2_start", self.law2_start, LAW2_STARTS)
         _choice("law2_a_form", self.law2_a_form, LAW2_A_FORMS)
+        _choice("law2_integral", self.law2_integral, LAW2_INTEGRALS)
+        _choice("law1_start", self.law1_start, LAW1_STARTS)
+        _choice("ii_drag", self.ii_drag, II_DRAGS)
+        self._check_guidance_pairs()
         _choice("start", self.start, STARTS)
         _choice("actuators", self.actuators, ACTUATORS)
         _choice("control", self.control, CONTROLS)
@@ -247,13 +260,29 @@ class Config:
 
         self._check_delay()
 
+    def _check_guidance_pairs(self) -> None:
+        """The law-2 integral and the I&I drag model pair with the derived forms only
+        (docs/model.md §5, §7)."""
+        if self.law2_integral == "exact" and self.law2_a_form != "derived":
+            raise ValueError(
+                "config.law2_integral: 'exact' is derived from the derived A_i; it needs "
+                f"config.law2_a_form='derived', got law2_a_form={self.law2_a_form!r} "
+                "(accepted with law2_a_form='paper': law2_integral='paper')"
+            )
+        if self.ii_drag == "nominal" and self.ii_form != "derived":
+            raise ValueError(
+                "config.ii_drag: 'nominal' is the derived I&I law with the nominal drag in "
+                f"its model; it needs config.ii_form='derived', got ii_form={self.ii_form!r} "
+                "(accepted with ii_form='paper': ii_drag='none')"
+            )
+
     def _check_ranges(self) -> None:
         for name in (
             "duration", "dt", "mass", "ix", "iy", "iz", "gravity", "kp_phi", "kd_phi", "kp_z",
             "kd_z", "kp_psi", "kd_psi", "filter_bandwidth", "v_min", "cos_floor",
             "thrust_max_g", "max_position_error", "max_tilt", "penalty", "mass_scale",
             "drag_scale", "arm_length", "thrust_to_weight", "yaw_moment_ratio",
-            "motor_time_constant",
+            "motor_time_constant", "law1_fade",
         ):  # fmt: skip
             _positive(name, getattr(self, name))
         for name in ("drag_x", "drag_y", "drag_z", "thrust_min_g", "delay", "altitude_ki"):

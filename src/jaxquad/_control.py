@@ -77,7 +77,7 @@ def yaw_torque(att, rates, heading, phys, config):
     return phys.iz * pd - p * q * (phys.ix - phys.iy)
 
 
-def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: str):
+def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: str, drag=False):
     """u3 of the I&I speed loop; ``speed_cmd`` = (V_d, V_d_dot, V_d_ddot), ``jerk`` = V_d_dddot.
 
     "derived" (default): the re-derived law, whose linearisation has the designed poles
@@ -88,6 +88,13 @@ def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: s
         u3 = Iy [ -rho kV x1 - (kV + lambda kQ) x2 - (kQ + lambda) x3
                   + rho (lambda kQ + kV) V_d_dot + lambda rho V_d_ddot ]
     Both less the coupling phi_dot psi_dot (Iz - Ix) (zero when roll is zero).
+
+    ``drag=True`` (``ii_drag="nominal"``, "derived" form only): the law derived with the
+    controller's nominal drag d = d_x in its model, x1_dot = x2 / rho - d V - V_d_dot,
+    which removes the steady speed deficit V = V_d / (1 + d (1/lambda + kQ/kV)) of the
+    drag-free design (docs/model.md §7). It adds to the bracket
+
+        d [ x3 + (lambda + kQ - d) x2 + rho V (kV + (d - kQ)(d - lambda)) ]
     """
     lam, kv, kq = gains.lam, gains.k_v, gains.k_q
     rho = phys.mass / u1
@@ -97,6 +104,9 @@ def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: s
     common = -(kv + lam * kq) * x2 - (kq + lam) * x3 + rho * (kv + lam * kq) * vd_dot
     if form == "derived":
         body = common - lam * rho * kv * x1 + rho * (lam + kq) * vd_ddot + rho * jerk
+        if drag:
+            d = phys.drag_x
+            body = body + d * (x3 + (lam + kq - d) * x2 + rho * speed * (kv + (d - kq) * (d - lam)))
     else:
         body = common - rho * kv * x1 + lam * rho * vd_ddot
     return phys.iy * body - p * r * (phys.iz - phys.ix)

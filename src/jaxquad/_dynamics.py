@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxquad._trig import atan, atan2, cos, sin, sincos
-from jaxquad._vector import split, unstack
+from jaxquad._vector import computed_once, split, unstack
 
 
 class Kinematics(NamedTuple):
@@ -58,12 +58,14 @@ def attitude_trig(phi, th, psi) -> tuple:
     return tuple(a for a, _ in sc), tuple(b for _, b in sc)
 
 
-def kinematics(v, w, config) -> Kinematics:
-    """Read a vehicle state (9,) or (12,)."""
+def kinematics(v, w, config, once=None) -> Kinematics:
+    """Read a vehicle state (9,) or (12,); ``once``: the run-time one of
+    :func:`jaxquad._vector.computed_once` (the attitude's trig is then computed once for
+    all its readers), or None."""
     if config.plant == "nonholonomic":
         x, y, z, speed, z_dot, th, th_dot, psi, psi_dot = unstack(v)
         zero = jnp.zeros_like(th)
-        trig = attitude_trig(zero, th, psi)
+        trig = computed_once(attitude_trig(zero, th, psi), once)
         (_, _, sp), (_, _, cp) = trig
         vel = jnp.stack([speed * cp, speed * sp, z_dot])
         if config.wind_coupling == "air-relative":
@@ -73,7 +75,7 @@ def kinematics(v, w, config) -> Kinematics:
             jnp.stack([zero, th_dot, psi_dot]), speed, trig,
         )  # fmt: skip
     p, vel, att, rates = _rigid_blocks(v)
-    trig = attitude_trig(*unstack(att))
+    trig = computed_once(attitude_trig(*unstack(att)), once)
     (_, _, sp), (_, _, cp) = trig
     u = _rigid_loop_velocity(vel, w, config)
     return Kinematics(p, vel, att, rates, u[0] * cp + u[1] * sp, trig)
@@ -192,10 +194,12 @@ def rotation(att):
     return jnp.array(_rotation_rows(attitude_trig(*unstack(att))))
 
 
-def vehicle_derivative(v, u, w, phys, config, trig=None):
+def vehicle_derivative(v, u, w, phys, config, trig=None, once=None):
     """d/dt of the vehicle state under inputs u (4,) and wind w (3,); ``phys`` is the
     plant's constants (docs/model.md §15); ``trig``: :func:`attitude_trig` of the state's
-    attitude, if already computed (the closed loop passes its :class:`Kinematics`')."""
+    attitude, if already computed (the closed loop passes its :class:`Kinematics`');
+    ``once``: the run-time one of :func:`jaxquad._vector.computed_once` (the rigid body's
+    body-frame drag is then computed once, not per derivative component), or None."""
     u1, u2, u3, u4 = unstack(u)
     m = phys.mass
     if config.plant == "nonholonomic":
@@ -219,7 +223,7 @@ def vehicle_derivative(v, u, w, phys, config, trig=None):
     # a_aero = -R D R^T (v - w), its products written out (a 3x3 dot is a separate kernel
     # per call on XLA:CPU; these fuse with the rest of the step)
     body = [(r[0][i] * rel[0] + r[1][i] * rel[1]) + r[2][i] * rel[2] for i in range(3)]
-    db = [phys.drag_x * body[0], phys.drag_y * body[1], phys.drag_z * body[2]]
+    db = computed_once([phys.drag_x * body[0], phys.drag_y * body[1], phys.drag_z * body[2]], once)
     a_aero = [-((r[j][0] * db[0] + r[j][1] * db[1]) + r[j][2] * db[2]) for j in range(3)]
     thrust = [u1 * r[j][2] / m + a_aero[j] for j in range(3)]
     acc = jnp.stack([thrust[0], thrust[1], thrust[2] - phys.gravity])  # eq. 20

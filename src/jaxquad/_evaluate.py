@@ -15,7 +15,15 @@ from jax.sharding import AxisType, PartitionSpec
 from jaxquad._config import Config, Physical
 from jaxquad._cost import Costs
 from jaxquad._gains import Gains
-from jaxquad._rollout import _check_inputs, _check_plant, _delay_steps, _dtype_of, _simulate
+from jaxquad._rollout import (
+    _check_inputs,
+    _check_plant,
+    _delay_steps,
+    _dtype_of,
+    _simulate,
+    loop_config,
+    path_grid,
+)
 from jaxquad._wind import Wind
 
 
@@ -36,10 +44,10 @@ def _chunked(over_winds, chunk: int, plant_axis):
     last chunk is padded with copies of the last flight; each flight's arithmetic is the
     same, so the results are bitwise those of one pass."""
 
-    def run(gains, winds, plant):
+    def run(gains, winds, plant, refs):
         n = winds.speed.shape[0]
         if n <= chunk:
-            return over_winds(gains, winds, plant)
+            return over_winds(gains, winds, plant, refs)
         n_chunks = -(-n // chunk)
 
         def blocks(a):
@@ -48,7 +56,7 @@ def _chunked(over_winds, chunk: int, plant_axis):
 
         plants = jax.tree.map(blocks, plant) if plant_axis == 0 else None
         out = jax.lax.map(
-            lambda wp: over_winds(gains, wp[0], plant if wp[1] is None else wp[1]),
+            lambda wp: over_winds(gains, wp[0], plant if wp[1] is None else wp[1], refs),
             (jax.tree.map(blocks, winds), plants),
         )
         # (chunks, [G,] chunk) -> ([G,] chunks * chunk)[..., :n]
@@ -61,30 +69,31 @@ def _chunked(over_winds, chunk: int, plant_axis):
 
 
 @functools.partial(jax.jit, static_argnames="chunk")
-def _evaluate_jit(gains, config, winds, nominal, plant, chunk=CHUNK):
+def _evaluate_jit(gains, config, winds, nominal, plant, refs, chunk=CHUNK):
     """``plant``: the per-flight pytree (Physical, delay in steps or None), leaves all
-    scalars or all with the flat wind axis."""
+    scalars or all with the flat wind axis; ``refs``: the reference grid every flight
+    flies (``config`` is the loop's :func:`~jaxquad._rollout.loop_config`)."""
     plant_axis = 0 if jnp.ndim(plant[0].mass) > 0 else None
 
-    def one(g, w, p):
-        return _simulate(g, config, w, nominal, p[0], False, p[1])[0]
+    def one(g, w, p, refs):
+        return _simulate(g, config, w, nominal, p[0], False, p[1], refs)[0]
 
-    def each(gains, winds, plant):
+    def each(gains, winds, plant, refs):
         # a copy of the gains per flight: in reverse mode their cotangents then add up per
         # flight in the scan's carry and are summed over the batch once, after the scan,
         # not reduced across the batch in every step (docs/model.md §10)
         gains = jax.tree.map(lambda g: jnp.broadcast_to(g, winds.speed.shape), gains)
-        return jax.vmap(one, in_axes=(0, 0, plant_axis))(gains, winds, plant)
+        return jax.vmap(one, in_axes=(0, 0, plant_axis, None))(gains, winds, plant, refs)
 
-    def over_winds(gains, winds, plant):
+    def over_winds(gains, winds, plant, refs):
         if jnp.ndim(gains.lambda_v) == 0:
-            return each(gains, winds, plant)
-        return jax.vmap(each, in_axes=(0, None, None))(gains, winds, plant)
+            return each(gains, winds, plant, refs)
+        return jax.vmap(each, in_axes=(0, None, None, None))(gains, winds, plant, refs)
 
     local = _chunked(over_winds, chunk, plant_axis)
     mesh = batch_mesh()
     if mesh is None or winds.speed.shape[0] < jax.device_count():
-        return local(gains, winds, plant)
+        return local(gains, winds, plant, refs)
     # each device flies its slice of the winds (and plants) in chunks; gains are replicated
     w_axis = PartitionSpec("batch")
     p_axis = w_axis if plant_axis == 0 else PartitionSpec()
@@ -92,10 +101,10 @@ def _evaluate_jit(gains, config, winds, nominal, plant, chunk=CHUNK):
         PartitionSpec("batch") if jnp.ndim(gains.lambda_v) == 0 else PartitionSpec(None, "batch")
     )
     sharded = jax.shard_map(
-        local, mesh=mesh, in_specs=(PartitionSpec(), w_axis, p_axis), out_specs=out_axis,
-        check_vma=False,
+        local, mesh=mesh, in_specs=(PartitionSpec(), w_axis, p_axis, PartitionSpec()),
+        out_specs=out_axis, check_vma=False,
     )  # fmt: skip
-    return sharded(gains, winds, plant)
+    return sharded(gains, winds, plant, refs)
 
 
 def _pad_to_devices(tree, n):
@@ -133,6 +142,13 @@ def evaluate(
     share in passes of at most ``chunk`` flights (a throughput setting; a flight's costs
     can differ in the last bits with its place in a pass, as XLA:CPU vectorises them).
     """
+    args, kwargs, finish = _call(gains, config, winds, phys, delay, chunk)
+    return finish(_evaluate_jit(*args, **kwargs))
+
+
+def _call(gains, config, winds, phys, delay, chunk):
+    """The checked, flattened arguments of :func:`_evaluate_jit` for an :func:`evaluate`
+    call, and the function that shapes its costs back."""
     gshape, wshape = _check_inputs(gains, config, winds)
     dtype = _dtype_of(gains)
     plant = config.plant_physical(phys, dtype)
@@ -155,5 +171,20 @@ def evaluate(
     flat_g = gains if gshape == () else jax.tree.map(lambda a: jnp.reshape(a, (-1,)), gains)
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"evaluate: chunk must be a positive integer, got {chunk!r}")
-    costs = _evaluate_jit(flat_g, config, flat_w, config.physical(dtype), per_flight, chunk=chunk)
-    return jax.tree.map(lambda a: jnp.reshape(a[..., :n_w], (*gshape, *wshape)), costs)
+    args = (
+        flat_g, loop_config(config), flat_w, config.physical(dtype), per_flight,
+        path_grid(config, dtype),
+    )  # fmt: skip
+
+    def finish(costs):
+        return jax.tree.map(lambda a: jnp.reshape(a[..., :n_w], (*gshape, *wshape)), costs)
+
+    return args, {"chunk": chunk}, finish
+
+
+def lower(gains, config, winds, phys=None, *, delay=None, chunk: int = CHUNK):
+    """The lowered program (``jax.stages.Lowered``) that :func:`evaluate` runs for these
+    arguments: ``.compile()`` gives the executable, its HLO and memory analysis. The one
+    seam through which the benchmarks read the compiled loop."""
+    args, kwargs, _ = _call(gains, config, winds, phys, delay, chunk)
+    return _evaluate_jit.lower(*args, **kwargs)

@@ -6,7 +6,13 @@ commutes with R_ref, so the paper's frame algebra reduces to:
 * law 1, eq. 8 with Lambda_i of eq. 14: V_c = V_ref - (lambda_v I + S) eps;
 * law 2, eqs. 15-19: V_c = V_ref - M_i eps - A_i q + Delta0, q_dot = eps, with
   M_i = mu_v I + 2 S and A_i = alpha_v I + mu_v S + S^2 + S_dot (the paper's printed
-  lower-right entry of A_i carries a spurious -chi_ref_ddot; docs/model.md §22).
+  lower-right entry of A_i carries a spurious -chi_ref_ddot; docs/model.md §22), or eq.
+  18 integrated exactly on any path (``law2_integral="exact"``, docs/model.md §5):
+  V_c = V_ref - M_i eps - q + Delta0, q_dot = (A_i - M_i_dot) eps.
+
+Law 1 may start bumpless (``law1_start="bumpless"``, docs/model.md §5): V_c = law 1 + q
+with q(0) = v_loop(0) - V_c,1(0) fading as q_dot = -q / tau. So every law keeps its own
+2-vector q in the same place of the state; :func:`guidance_rate` is its derivative.
 
 The commands for the controller are ||V_c|| and a gated heading-filter input that is
 NaN-free in value and gradient at V_c = 0.
@@ -29,6 +35,11 @@ def law1_velocity(eps, ref, gains):
     return ref.v[:2] - gains.lambda_v * eps - _skew_apply(ref.chi_dot, eps)
 
 
+def law2_m_apply(eps, ref, gains):
+    """M_i eps = mu_v eps + 2 S eps (eq. 16)."""
+    return gains.mu_v * eps + 2 * _skew_apply(ref.chi_dot, eps)
+
+
 def law2_matrices_apply(eps, q, ref, gains, a_form="derived"):
     """M_i eps + A_i q, with M_i and A_i of eqs. 16-17.
 
@@ -38,16 +49,40 @@ def law2_matrices_apply(eps, q, ref, gains, a_form="derived"):
     (identical whenever chi_ref_ddot = 0, e.g. on the helix and the line).
     """
     cd, cdd = ref.chi_dot, ref.chi_ddot
-    m_eps = gains.mu_v * eps + 2 * _skew_apply(cd, eps)
+    m_eps = law2_m_apply(eps, ref, gains)
     a_q = (gains.alpha_v - cd**2) * q + _skew_apply(gains.mu_v * cd + cdd, q)
     if a_form == "paper":
         a_q = a_q + jnp.stack([jnp.zeros_like(cdd), cdd * q[0] - cdd * q[1]])
     return m_eps + a_q
 
 
-def law2_velocity(eps, q, ref, gains, delta0, a_form="derived"):
-    """Eq. 19: V_c = V_ref - M_i eps - A_i integral(eps) + Delta0."""
+def law2_velocity(eps, q, ref, gains, delta0, a_form="derived", integral="paper"):
+    """Eq. 19: V_c = V_ref - M_i eps - A_i integral(eps) + Delta0 (``integral="paper"``),
+    or V_c = V_ref - M_i eps - q + Delta0 with q = integral((A_i - M_i_dot) eps)
+    (``integral="exact"``, docs/model.md §5)."""
+    if integral == "exact":
+        return ref.v[:2] - law2_m_apply(eps, ref, gains) - q + delta0
     return ref.v[:2] - law2_matrices_apply(eps, q, ref, gains, a_form) + delta0
+
+
+def law2_exact_integrand(eps, ref, gains):
+    """(A_i - M_i_dot) eps = (alpha_v I + mu_v S + S^2 - S_dot) eps, i.e.
+    [[a - c^2, mu c - c'], [-(mu c - c'), a - c^2]] eps with c = chi_ref_dot, c' =
+    chi_ref_ddot: the rate of law 2's exact integral (docs/model.md §5)."""
+    cd = ref.chi_dot
+    return (gains.alpha_v - cd**2) * eps + _skew_apply(gains.mu_v * cd - ref.chi_ddot, eps)
+
+
+def guidance_rate(eps, q, ref, gains, config):
+    """q_dot (2,): law 2's integrand (eps, or the exact form's (A_i - M_i_dot) eps), the
+    fade -q / tau of law 1's bumpless start, or zeros (law 1 from the reference)."""
+    if config.law == 2:
+        if config.law2_integral == "exact":
+            return law2_exact_integrand(eps, ref, gains)
+        return eps
+    if config.law1_start == "bumpless":
+        return -q / config.law1_fade
+    return jnp.zeros_like(eps)
 
 
 def law2_delta0(eps0, v_xy0, ref0, gains, start: str):
@@ -57,11 +92,21 @@ def law2_delta0(eps0, v_xy0, ref0, gains, start: str):
     return v_xy0 - ref0.v[:2] + law2_matrices_apply(eps0, jnp.zeros_like(eps0), ref0, gains)
 
 
-def commanded_velocity(eps, q, ref, gains, delta0, law: int, a_form="derived"):
-    """The law's planar velocity command V_c (2,) [m/s]."""
-    if law == 1:
-        return law1_velocity(eps, ref, gains)
-    return law2_velocity(eps, q, ref, gains, delta0, a_form)
+def law1_q0(eps0, v_loop0, ref0, gains, start: str):
+    """q(0) of law 1: 0 ("reference") or v_loop(0) - V_c,1(0) ("bumpless"), so that the
+    command starts at the velocity the loops fly (docs/model.md §5)."""
+    if start == "reference":
+        return jnp.zeros_like(eps0)
+    return v_loop0 - law1_velocity(eps0, ref0, gains)
+
+
+def commanded_velocity(eps, q, ref, gains, delta0, config):
+    """The law's planar velocity command V_c (2,) [m/s] (``config``: law, law1_start,
+    law2_a_form, law2_integral)."""
+    if config.law == 1:
+        v_c = law1_velocity(eps, ref, gains)
+        return v_c + q if config.law1_start == "bumpless" else v_c
+    return law2_velocity(eps, q, ref, gains, delta0, config.law2_a_form, config.law2_integral)
 
 
 def wrap(a):

@@ -54,7 +54,9 @@ class Trajectory(NamedTuple):
     t (N+1,) [s]; position, reference, velocity, wind (N+1, 3) [m, m, m/s, m/s];
     attitude (N+1, 3) (phi, theta, psi) [rad]; forward_speed (N+1,) [m/s];
     velocity_command (N+1, 2) the guidance law's V_c [m/s]; speed_command (N+1,) ||V_c||;
-    heading_command (N+1,) filtered chi_d [rad]; inputs (N+1, 4) the controller's demand
+    heading_command (N+1,) filtered chi_d [rad]; guidance_state (N+1, 2) q: law 2's
+    integral state, law 1's fading start offset (zeros from the reference start), docs/model.md
+    §5; inputs (N+1, 4) the controller's demand
     (u1 [N], u2..u4 [N m]; sampled once per step under sampled control);
     applied_inputs (N+1, 4) what reaches the plant at t_k (the delayed held demand, or
     M T of the rotors); rotor_thrust (N+1, 4) the rotors' thrusts T [N] (zeros with ideal
@@ -73,6 +75,7 @@ class Trajectory(NamedTuple):
     velocity_command: jax.Array
     speed_command: jax.Array
     heading_command: jax.Array
+    guidance_state: jax.Array
     inputs: jax.Array
     applied_inputs: jax.Array
     rotor_thrust: jax.Array
@@ -101,6 +104,21 @@ def reference_grid(config: Config, dtype):
     return jax.vmap(lambda t: reference(path_function(config), t))(ts)
 
 
+path_grid = jax.jit(reference_grid, static_argnums=1)
+path_grid.__doc__ = """:func:`reference_grid`, compiled once per path, grid and dtype."""
+
+_LOOP_PATH = "helix"
+
+
+def loop_config(config: Config) -> Config:
+    """The Config the compiled loop is keyed on: ``config`` with its path set aside. The
+    loop flies the reference grid it is given (:func:`path_grid`), so every path of one
+    scenario flies one compiled loop (docs/model.md §10)."""
+    if config.path == _LOOP_PATH and not config.path_params:
+        return config
+    return config.replace(path=_LOOP_PATH, path_params=())
+
+
 def _cast(tree, dtype):
     return type(tree)(*(jnp.asarray(v, dtype) for v in tree))
 
@@ -112,20 +130,22 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
     the control delay in steps, a traced integer within the delay line."""
     n, dt = config.n_steps, config.dt
     sampled = config.control == "sampled"
+    once = plant.mass / plant.mass  # a run-time one: jaxquad._vector.computed_once
 
     def f(x, r, w, hold):
-        return block_field(x, r, w, gains, nominal, plant, delta0, config, hold)
+        return block_field(x, r, w, gains, nominal, plant, delta0, config, hold, once)
 
     def axpy(a, dx, x):  # x + a dx, block by block
         return jax.tree.map(lambda xi, di: xi + a * di, x, dx)
 
-    def actuation(x, k, buf, r, w):
+    def actuation(x, k, buf, r, w, valid=True):
         """Sampled control (docs/model.md §14): the demand at x_k, what reaches the
-        actuators this step (the demand of step k - delay), and the new delay line."""
+        actuators this step (the demand of step k - delay), and the new delay line (left
+        as it is past the grid, ``valid`` False)."""
         if not sampled:
             return None, None, buf
-        u_k = control_demand(x, r, w, gains, nominal, delta0, config)
-        u_mix, buf = delay_push(buf, k, u_k, delay)
+        u_k = control_demand(x, r, w, gains, nominal, delta0, config, once)
+        u_mix, buf = delay_push(buf, k, u_k, delay, valid)
         return u_k, u_mix, buf
 
     def step(carry, inp):
@@ -135,7 +155,7 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
         g1 = jnp.where(valid, gust_next(g, n_k, gp), g)
         w0, w1 = gp.mean + g, gp.mean + g1
         wh = 0.5 * (w0 + w1)
-        u_k, u_mix, buf1 = actuation(x, k, buf, r0, w0)
+        u_k, u_mix, buf1 = actuation(x, k, buf, r0, w0, valid)
         hold = None if u_mix is None else actuator_input(u_mix, config)
         k1, sig = f(x, r0, w0, hold)
         k2, _ = f(axpy(dt / 2, k1, x), rh, wh, hold)
@@ -148,7 +168,6 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
         dead_at = jnp.where(dead1 & ~dead, k + 1, dead_at)
         frozen = dead1 | ~valid
         x1 = jax.tree.map(lambda a, b: jnp.where(frozen, a, b), x, x1)
-        buf1 = jax.tree.map(lambda a, b: jnp.where(valid, a, b), buf1, buf)
         # a frozen step keeps x, whose |phi|, |theta| the peaks already hold: no second
         # kinematics
         theta1 = jnp.where(frozen, jnp.zeros_like(kin.att[1]), kin.att[1])
@@ -183,9 +202,13 @@ def _scan_inputs(at, ref_half, n):
 
 
 def _simulate(
-    gains, config: Config, wind: Wind, nominal: Physical, plant: Physical, record, delay=None
-):
+    gains, config: Config, wind: Wind, nominal: Physical, plant: Physical, record, delay=None,
+    refs=None,
+):  # fmt: skip
     """The scan. Returns (costs, diverged_step, outputs or None). Unbatched.
+
+    ``refs``: the reference grid (:func:`reference_grid`) to fly, default the Config's
+    path's; the loop reads nothing else of the path.
 
     ``nominal``: the vehicle the controller knows; ``plant``: the one flown; ``delay``:
     None for the Config's own delay (the delay line of exactly ``config.delay_steps``
@@ -200,7 +223,7 @@ def _simulate(
     traced = delay is not None
     if traced:
         delay = jnp.clip(delay, 0, config.delay_steps)
-    refs = reference_grid(config, dtype)
+    refs = reference_grid(config, dtype) if refs is None else _cast(refs, dtype)
     at = lambda sl: jax.tree.map(lambda a: a[sl], refs)  # noqa: E731
     ref_full, ref_half = at(slice(0, None, 2)), at(slice(1, None, 2))
     gp = gust_params(wind, dt=config.dt, dtype=dtype)
@@ -256,6 +279,7 @@ def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
         velocity_command=sig.v_c,
         speed_command=sig.speed_cmd,
         heading_command=blocks.heading[:, 0],
+        guidance_state=blocks.q,
         inputs=sig.u,
         applied_inputs=sig.applied,
         rotor_thrust=blocks.rotors if config.actuators == "rotors" else jnp.zeros_like(sig.u),
@@ -268,8 +292,8 @@ def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
 
 
 @jax.jit
-def _rollout_jit(gains, config, wind, nominal, plant, delay):
-    costs, dead_at, outs = _simulate(gains, config, wind, nominal, plant, True, delay)
+def _rollout_jit(gains, config, wind, nominal, plant, delay, refs):
+    costs, dead_at, outs = _simulate(gains, config, wind, nominal, plant, True, delay, refs)
     return _trajectory(config, costs, dead_at, outs, _dtype_of(gains))
 
 
@@ -364,4 +388,6 @@ def rollout(
     plant = config.plant_physical(phys, dtype)
     _check_plant(plant, ())
     steps, _ = _delay_steps(delay, config, ())
-    return _rollout_jit(gains, config, wind, config.physical(dtype), plant, steps)
+    refs = path_grid(config, dtype)
+    loop = loop_config(config)
+    return _rollout_jit(gains, loop, wind, config.physical(dtype), plant, steps, refs)

@@ -192,6 +192,48 @@ def convergence_figure(
     _finish(fig, path, caption)
 
 
+def envelope_figure(reports, path, caption=None):
+    """Heatmaps of :func:`jaxquad.envelope.envelope` reports: per report (``reports``:
+    (title, report) pairs, one row each) and law, path x wind speed coloured by the
+    fraction of flights diverged, annotated with the median ISE [m^2] of those that flew;
+    a vertical bar marks each path's ``limit_diverged``."""
+    plt = pyplot()
+    laws = sorted({c["law"] for _, r in reports for c in r["cells"]})
+    speeds = [r["wind_speeds"] for _, r in reports]
+    width = max(len(s) for s in speeds)
+    height = max(len({c["path"] for c in r["cells"]}) for _, r in reports)
+    fig, axes = plt.subplots(
+        len(reports), len(laws), squeeze=False, layout="constrained",
+        figsize=(max(6.0, 0.45 * width + 2) * len(laws), (0.55 * height + 1.8) * len(reports)),
+    )  # fmt: skip
+    image = None
+    for i, (title, report) in enumerate(reports):
+        ws = report["wind_speeds"]
+        for j, law in enumerate(laws):
+            ax = axes[i][j]
+            cells = [c for c in report["cells"] if c["law"] == law]
+            frac = np.array([[r["frac_diverged"] for r in c["rows"]] for c in cells])
+            image = ax.imshow(frac, cmap="Reds", vmin=0, vmax=1, aspect="auto")
+            for y, c in enumerate(cells):
+                for x, r in enumerate(c["rows"]):
+                    text = "-" if r["ise_median"] is None else f"{r['ise_median']:.2g}"
+                    ax.text(x, y, text, ha="center", va="center", fontsize=6,
+                            color="white" if r["frac_diverged"] > 0.6 else "black")  # fmt: skip
+                if c["limit_diverged"] is not None:
+                    k = ws.index(c["limit_diverged"])
+                    ax.plot([k + 0.5, k + 0.5], [y - 0.5, y + 0.5], "b-", lw=2)
+            ax.set_xticks(range(len(ws)), [f"{w:g}" for w in ws], fontsize=7)
+            ax.set_yticks(range(len(cells)), [c["path"] for c in cells])
+            ax.set_xlabel("mean wind speed W [m/s]")
+            ax.set_title(f"{title}\nlaw {law}", fontsize=9)
+    if image is not None:
+        fig.colorbar(image, ax=axes, shrink=0.8, label="fraction of flights diverged")
+    _finish(fig, path, caption or (
+        "Numbers: median ISE [m^2] of the flights that flew. Blue bar: the largest speed "
+        "up to which no flight diverged."
+    ))  # fmt: skip
+
+
 def add_caption(fig, text):
     """A wrapped caption under the axes."""
     fig.text(0.01, -0.01, text, wrap=True, ha="left", va="top", fontsize=8)

@@ -1,4 +1,4 @@
-"""The ``jaxquad`` command: simulate, evaluate, tune, reproduce, robustness.
+"""The ``jaxquad`` command: simulate, evaluate, tune, reproduce, robustness, envelope.
 
 A thin layer over the library, imported by nothing: one module per command, each with a
 ``register(sub)`` that adds its parser. Code below raises ``ValueError`` (a ``JobError``
@@ -14,11 +14,11 @@ from __future__ import annotations
 import os
 import sys
 
-from jaxquad.cli import evaluate, reproduce, robustness, simulate, tune
+from jaxquad.cli import envelope, evaluate, reproduce, robustness, simulate, tune
 from jaxquad.cli._common import PREFIX, Parser, UsageError
 
 EXIT_USAGE = 2
-COMMANDS = (simulate, evaluate, tune, reproduce, robustness)
+COMMANDS = (simulate, evaluate, tune, reproduce, robustness, envelope)
 
 
 def build_parser() -> Parser:

@@ -39,7 +39,8 @@ class Parser(argparse.ArgumentParser):
 
 # flag dest -> Config field (flags left out keep the scenario's value)
 CONFIG_FLAGS = (
-    "plant", "wind_coupling", "ii_form", "law2_start", "path", "duration", "dt", "start",
+    "plant", "wind_coupling", "ii_form", "ii_drag", "law2_start", "law2_integral",
+    "law1_start", "law1_fade", "path", "duration", "dt", "start",
     "actuators", "control", "delay", "mass_scale", "drag_scale", "altitude_ki", "lateral",
     "lateral_gain", "bank_limit", "lateral_rate", "lateral_drag_ff", "kp_phi", "kd_phi",
 )  # fmt: skip
@@ -56,8 +57,29 @@ def add_batch_flags(p) -> None:
     p.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
 
 
-def add_scenario_flags(p, gains=True) -> None:
-    """The Config flags (defaults: the scenario's, docs/model.md §11 and §21), gains, x64."""
+def _add_guidance_flags(g) -> None:
+    """The guidance laws' and the I&I law's forms (docs/model.md §5, §7)."""
+    g.add_argument("--ii-form", choices=["derived", "paper"])
+    g.add_argument(
+        "--ii-drag", choices=["none", "nominal"],
+        help="I&I speed law: drag-free design, or with the nominal drag in its model (no "
+        "steady speed deficit)",
+    )  # fmt: skip
+    g.add_argument("--law2-start", choices=["reference", "bumpless"])
+    g.add_argument(
+        "--law2-integral", choices=["paper", "exact"],
+        help="law 2's integral: eq. 19 as printed, or eq. 18 integrated exactly on any path",
+    )  # fmt: skip
+    g.add_argument(
+        "--law1-start", choices=["reference", "bumpless"],
+        help="law 1's start: from the reference, or from the flown velocity, fading",
+    )  # fmt: skip
+    g.add_argument("--law1-fade", type=float, help="law 1's bumpless fade time constant [s]")
+
+
+def add_scenario_flags(p, gains=True, path=True) -> None:
+    """The Config flags (defaults: the scenario's, docs/model.md §11 and §21), gains, x64;
+    ``path=False`` leaves ``--path`` to the command (one that flies several)."""
     g = p.add_argument_group("scenario (Config fields; a flag left out keeps the scenario's)")
     g.add_argument(
         "--scenario", choices=SCENARIOS, default="paper",
@@ -68,9 +90,9 @@ def add_scenario_flags(p, gains=True) -> None:
     )  # fmt: skip
     g.add_argument("--plant", choices=["nonholonomic", "rigid-body"])
     g.add_argument("--wind-coupling", choices=["along-heading", "air-relative"])
-    g.add_argument("--ii-form", choices=["derived", "paper"])
-    g.add_argument("--law2-start", choices=["reference", "bumpless"])
-    g.add_argument("--path", choices=["helix", "figure8", "line"])
+    _add_guidance_flags(g)
+    if path:
+        g.add_argument("--path", choices=["helix", "figure8", "line"])
     g.add_argument("--duration", type=float, help="T [s]")
     g.add_argument("--dt", type=float, help="RK4 step [s]; T / dt must be an integer")
     g.add_argument("--start", choices=["hover", "trim"], help="hover, or trimmed on the path")

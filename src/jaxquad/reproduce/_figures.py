@@ -32,6 +32,7 @@ FIGURES = (
     "rigid_body.png",  # roll held at zero diverges, the side-slip loop flies the same helix
     "headwind_line.png",  # law 1 vs law 2 on a straight path in head wind (full run only)
     "rigid_body_flight.png",  # one flight under Config.flight(), W = 10, flight-tuned gains
+    "envelope.png",  # path x wind speed: fraction diverged, median ISE (paper, flight gains)
 )
 _ISE_STYLES = {
     ("paper", 1): "C0o-",
@@ -235,6 +236,20 @@ def _rigid_body_flight(meta, tag, out) -> dict:
     return {name: rigid.rigid_body_flight(meta, tag, _file(out, name))}
 
 
+def envelope(meta, tag, out) -> dict:
+    """envelope.png from ``meta["envelope"]`` (:mod:`jaxquad.reproduce._envelope`)."""
+    env = meta["envelope"]
+    reports = [(f"{r['title']}{tag}", r["report"]) for r in env["reports"]]
+    caption = (
+        f"The flight envelope (docs/model.md §21): {len(env['seeds'])} gust seeds "
+        f"({env['seeds'][0]}-{env['seeds'][-1]}) per mean wind speed, I_h = {TURBULENCE:g}. "
+        "Colour: fraction of flights diverged; numbers: median ISE [m^2] of the flights that "
+        "flew; blue bar: the largest speed up to which no flight diverged."
+    )
+    plots.envelope_figure(reports, os.path.join(out, "envelope.png"), caption)
+    return {"envelope.png": caption}
+
+
 def make_figures(out, flights, rows, tuned_info, meta, say) -> dict:
     """Every PNG into ``out``; returns {file: caption}. A figure whose data is missing is
     skipped, and said so (``meta["figures_skipped"]``: {file: why})."""
@@ -246,6 +261,7 @@ def make_figures(out, flights, rows, tuned_info, meta, say) -> dict:
         lambda: law1_vs_law2(flights, rows, meta, tag, out),
         lambda: convergence(tuned_info, tag, out),
         lambda: ise_vs_wind(rows, meta, tag, out),
+        lambda: envelope(meta, tag, out),
     ]
     skipped = {}
     if any((v, "paper", 1) in flights for v in (rigid.RIGID_HELD, rigid.RIGID_LATERAL)):

@@ -125,7 +125,7 @@ def _robust_rows(g, gname, cfg, costs, winds, seeds, max_delay, quick, dtype) ->
     return out
 
 
-def _gain_sets(gain_sets, tuning_dir):
+def flight_gain_sets(gain_sets, tuning_dir):
     """(gains by name incl. flight-tuned where found, table sets, robustness sets, values,
     note)."""
     import jaxquad as jq
@@ -146,7 +146,7 @@ def run_section(gain_sets, seeds, quick, dtype, tuning_dir, say):
     from jaxquad import robustness
     from jaxquad._io import config_settings
 
-    gains, table_sets, robust_sets, values, note = _gain_sets(gain_sets, tuning_dir)
+    gains, table_sets, robust_sets, values, note = flight_gain_sets(gain_sets, tuning_dir)
     winds = table_winds(SPEEDS, seeds, DIRECTION)
     max_delay = QUICK_MAX_DELAY if quick else robustness.DELAY_MAX
     rows, robust, timings = [], [], []

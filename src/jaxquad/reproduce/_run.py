@@ -10,7 +10,7 @@ import tempfile
 import time
 
 from jaxquad._io import atomic_write, machine_info, read_json, write_json
-from jaxquad.reproduce import _flight, _tuned
+from jaxquad.reproduce import _envelope, _flight, _tuned
 from jaxquad.reproduce._claims import check_claims
 from jaxquad.reproduce._figures import FIGURES, make_figures
 from jaxquad.reproduce._flight_tables import flight_markdown
@@ -159,6 +159,7 @@ def run(
         gain_sets, seeds, quick, DTYPE, flight_dir, say
     )
     rows += flight_rows
+    envelope = _envelope.run_section(_flight.flight_gain_sets(gain_sets, flight_dir)[0], quick, say)
     add_ratios(rows)
     write_json(os.path.join(out, "table2.json"), rows + robust_rows, indent=1)
     say(f"wrote {os.path.join(out, 'table2.json')} ({len(rows) + len(robust_rows)} rows)")
@@ -166,6 +167,7 @@ def run(
     steady = steady_states(flights)
     meta.update(steady_state_error=steady, claims=check_claims(rows, steady), timings=timings)
     meta["flight"] = flight_meta
+    meta["envelope"] = envelope
     md = table_markdown(rows, meta, chosen) + flight_markdown(flight_rows, robust_rows, flight_meta)
     atomic_write(os.path.join(out, "table2.md"), md)
     say(f"wrote {os.path.join(out, 'table2.md')}")
