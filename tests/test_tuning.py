@@ -19,7 +19,7 @@ import jaxquad as jq
 from jaxquad import tuning
 from jaxquad._ga import ga_init
 from jaxquad.cli import main
-from jaxquad.tuning import _checkpoint, _finish, _lock, _log, _objective
+from jaxquad.tuning import _checkpoint, _finish, _lock, _log, _objective, _refine
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 JOBS = os.path.join(ROOT, "tuning")
@@ -60,6 +60,36 @@ def test_refinement_lowers_objective_with_finite_gradients():
             upd, state = opt.update(g, state, x)
             x = optax.apply_updates(x, upd)
         assert float(single(x)) < 0.95 * float(j0)
+
+
+def _cliff(x):
+    """A bowl with a cliff: J = |x - 2|^2 below x_0 = 1, the penalty 1e4 from there on;
+    the gradient (that of the bowl) points over the cliff and never sees it."""
+    bowl = jnp.sum((x - 2.0) ** 2)
+    return jnp.where(x[0] < 1.0, bowl, 1e4)
+
+
+def test_refinement_never_returns_a_j_above_its_start():
+    opt = _refine.optimizer(0.5, 10.0)  # steps of about 0.5: the first crosses the cliff
+    value_and_grad, cliff = jax.jit(jax.value_and_grad(_cliff)), jax.jit(_cliff)
+    lower, upper = jnp.full(2, -5.0), jnp.full(2, 5.0)
+    x0 = jnp.asarray([0.8, 0.0])
+    state = _refine.init(x0, cliff(x0), opt)
+    j0, rows = float(state.objective), []
+    for _ in range(6):
+        state, row = _refine.step(state, value_and_grad, cliff, opt, lower, upper, 3)
+        rows.append(row)
+        assert float(cliff(state.params)) == row["objective"] <= j0
+        if not row["accepted"]:
+            break
+    assert any(r["accepted"] for r in rows) and any(r["tries"] > 1 for r in rows)
+    assert float(state.params[0]) < 1.0 and float(state.objective) < j0  # still below the cliff
+    # plain Adam from the same start crosses it and stays over it
+    x, s = x0, opt.init(x0)
+    for _ in range(6):
+        upd, s = opt.update(jax.grad(_cliff)(x), s, x)
+        x = x + upd
+    assert float(_cliff(x)) == 1e4
 
 
 @pytest.mark.slow
@@ -218,9 +248,8 @@ def _ga_state(job):
 
 
 def _refine_state(x):
-    opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.1))
-    inf = jnp.asarray(jnp.inf, x.dtype)
-    return tuning.RefineState(x, opt.init(x), jnp.asarray(3, jnp.int32), x + 1.0, inf)
+    state = _refine.init(x, jnp.asarray(2.5, x.dtype), _refine.optimizer(0.1, 1.0))
+    return state._replace(step=jnp.asarray(3, jnp.int32))
 
 
 def test_checkpoint_saves_every_leaf_under_its_name_and_restores_it(tmp_path):
@@ -232,7 +261,7 @@ def test_checkpoint_saves_every_leaf_under_its_name_and_restores_it(tmp_path):
     with np.load(tmp_path / "checkpoint.npz") as z:
         names = set(z.files)
     assert {"meta", "ga.key", "ga.population", "ga.best_x", "ga.mutation_scale"} <= names
-    assert {"refine.params", "refine.step", "refine.best_params", "refine.best_objective"} <= names
+    assert {"refine.params", "refine.step", "refine.objective"} <= names
     assert {"refine.opt_state[1][0].mu", "refine.opt_state[1][0].nu"} <= names
     meta2, arrays = _checkpoint.load_checkpoint(str(tmp_path))
     assert meta2 == meta
@@ -350,15 +379,15 @@ def test_log_stream_is_stderr_at_call_time(monkeypatch):
 
 def test_paper_objective_says_when_it_is_made_of_the_penalty(tmp_path):
     job = tuning.load_job(_write(tmp_path, TINY))
-    got = _objective.paper_objective(job, lambda g: 5000.5, lambda p: (None, 0.5))
+    got = _objective.paper_objective(job, lambda p: (np.full(len(p), 5000.5), 0.5))
     assert got["objective_paper"] == 5000.5 and got["objective_paper_diverged"] == 0.5
     assert "diverge on 50% of the training flights" in got["objective_paper_note"]
     assert "config.penalty = 10000 m^2 (not a measured error)" in got["objective_paper_note"]
     assert got["objective_paper_note"].endswith("so 5000 of this J = 5000.5 is penalty")
-    clean = _objective.paper_objective(job, lambda g: 0.01, lambda p: (None, 0.0))
+    clean = _objective.paper_objective(job, lambda p: (np.full(len(p), 0.01), 0.0))
     assert clean["objective_paper_note"] is None and clean["objective_paper"] == 0.01
     other = tuning.load_job(_write(tmp_path, TINY + "[gains]\nmu_v = 2.0\n", "other.toml"))
-    assert _objective.paper_objective(other, None, None)["objective_paper"] is None
+    assert _objective.paper_objective(other, None)["objective_paper"] is None
 
 
 def _row(law, w, mean, div, n=2):
@@ -438,7 +467,7 @@ def test_tune_prints_report_writes_timings_apart_and_reruns_identically(tmp_path
     history = (out / "history.csv").read_text().splitlines()
     refine = (out / "refine.csv").read_text().splitlines()
     assert history[0] == "generation,best,median,worst_finite,frac_diverged,best_so_far"
-    assert refine[0] == "step,objective,grad_norm" and len(history) == 3 and len(refine) == 3
+    assert refine[0] == "step,objective,grad_norm,tries,accepted" and len(history) == 3 and len(refine) == 3
     summary = json.loads((out / "summary.json").read_text())
     assert not [k for k in summary if "second" in k] and summary["penalty"] == 1e4
     assert summary["objective_paper_note"] is None and summary["objective_paper_diverged"] == 0

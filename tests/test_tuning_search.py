@@ -143,33 +143,53 @@ def test_cmaes_kill_and_resume_is_bitwise_identical(cma_smoke, tmp_path):
 # --------------------------------------------------------------------------- the comparison
 
 
-def _rows(*cells):
-    return [{"ise_mean": m, "n_seeds": n, "n_diverged": d} for m, n, d in cells]
+def _heldout(ise_by_cell, plants=("rigid-body", "nonholonomic")):
+    """A heldout.json with one path whose cells fly the given per-flight ISE lists:
+    {(plant, delay, law): [ISE or None]}."""
+    cells = [{"plant": p, "delay": d, "law": law, "rows": [], "ise": ise}
+             for (p, d, law), ise in ise_by_cell.items()]  # fmt: skip
+    return {"plants": list(plants), "paths": {"helix": {"cells": cells}}}
 
 
-def test_compare_pools_heldout_flights_and_applies_the_rule():
+def _flights(a1, a2, nh=(1.0, 1.0)):
     from jaxquad.tuning import compare
 
-    heldout = {"paths": {"helix": {"tuned": _rows((2.0, 4, 0), (10.0, 4, 2))},
-                         "line": {"tuned": _rows((None, 4, 4))}}}  # fmt: skip
-    pooled = compare._heldout(heldout)
-    # (2 x 4 + 10 x 2) / 6 flights that flew; 6 of 12 diverged
-    assert pooled["all"] == {"ise_mean": 28.0 / 6, "n_flown": 6, "n_diverged": 6}
-    assert pooled["paths"]["line"] == {"ise_mean": None, "n_flown": 0, "n_diverged": 4}
+    return compare.flights(_heldout({("rigid-body", 0.045, 2): a1, ("rigid-body", 0.02, 2): a2,
+                                     ("nonholonomic", 0.045, 2): list(nh)}))  # fmt: skip
 
-    def agg(ise, div, margin, seeds=(0, 1)):
-        return {"heldout_ise_mean": ise, "heldout_diverged": div, "delay_margin_min": margin,
-                "seeds": list(seeds)}  # fmt: skip
 
-    ga = agg(70.0, 0, 0.065)
-    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 0, 0.065)}) == "cmaes"
-    assert compare.verdict({"ga": ga, "cmaes": agg(69.5, 0, 0.065)}) is None  # within 1 %
-    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 1, 0.065)}) is None  # lost a flight
-    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 0, 0.06)}) is None  # lost margin
-    assert compare.verdict({"ga": ga, "cmaes": agg(80.0, 0, 0.06)}) == "ga"
-    assert compare.verdict({"ga": ga, "cmaes": agg(80.0, 0, 0.07)}) is None  # GA: less margin
-    assert compare.verdict({"ga": ga, "cmaes": agg(60.0, 0, 0.07, (0,))}) is None
-    assert compare.verdict({"ga": ga}) is None
+def test_search_criterion_decides_each_way():
+    from jaxquad.tuning import compare
+
+    base = _flights([1.0, 2.0], [1.0, 4.0])
+    assert set(base) == {"helix|rigid-body|0.045|2", "helix|rigid-body|0.02|2"}  # the job's plant
+    # 1. fewer flights lost wins, whatever the ISE (the other plant is not counted)
+    worse_but_flies = _flights([3.0, 6.0], [3.0, 12.0], nh=(None, None))
+    loses_one = _flights([0.5, None], [0.5, 2.0])
+    d = compare.decide([worse_but_flies], [loses_one], [0.04], [0.06])
+    assert (d["winner"], d["by"], d["lost"]) == ("a", "flights lost", (0, 1))
+    assert compare.decide([loses_one], [worse_but_flies], [0.06], [0.04])["winner"] == "b"
+    # 2. at equal count the geometric mean of per-flight ratios, counted from 1 %
+    better = _flights([0.9, 1.8], [0.9, 3.6])  # 10 % lower on every flight
+    d = compare.decide([better], [base], [0.03], [0.06])
+    assert (d["winner"], d["by"]) == ("a", "paired ISE") and d["geomean"] == pytest.approx(0.9)
+    assert compare.decide([base], [better], [0.06], [0.03])["winner"] == "b"
+    # pooled means call this one worse (3.675 against 3.5 m^2), paired per flight it is
+    # 12 % better: one large flight does not outweigh three that improved
+    wide, mixed = _flights([1.0, 2.0], [1.0, 10.0]), _flights([0.8, 1.6], [0.8, 11.5])
+    d = compare.decide([mixed], [wide], [0.05], [0.05])
+    assert d["winner"] == "a" and d["geomean"] == pytest.approx((0.8**3 * 1.15) ** 0.25)
+    # 3. within 1 %: the larger smallest delay margin wins, else neither
+    close = _flights([1.005, 2.0], [1.0, 3.99])
+    d = compare.decide([close], [base], [0.05], [0.04])
+    assert (d["winner"], d["by"]) == ("a", "delay margin")
+    assert compare.decide([close], [base], [None], [0.04])["winner"] == "b"
+    assert compare.decide([close], [base], [0.05], [0.05])["winner"] is None
+    # several seed runs: counts and ratios pool over all of them, paired by position
+    d = compare.decide([base, better], [better, base], [0.05, 0.05], [0.05, 0.05])
+    assert d["winner"] is None and d["geomean"] == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="same number"):
+        compare.decide([base], [base, base], [0.05], [0.05, 0.05])
     assert compare.plan(["paper", "flight"], (0, 1, 2), {"flight": (0, 1)}, ("ga", "cmaes"))[
         -2:
     ] == [("flight", "ga", 1), ("flight", "cmaes", 1)]
@@ -179,7 +199,7 @@ def test_compare_keeps_the_records_of_runs_whose_folders_are_gone(tmp_path):
     from jaxquad._io import write_json
     from jaxquad.tuning import compare
 
-    rec = {"job": "smoke", "method": "cmaes", "seed": 1, "heldout": {"all": {"ise_mean": 7.0}}}
+    rec = {"job": "smoke", "method": "cmaes", "seed": 1, "heldout": {"lost": 0, "flights": 4}}
     write_json(str(tmp_path / "compare.json"), {"runs": [rec], "jobs": {}})
     kept = compare.kept_records(str(tmp_path))
     assert kept == {("smoke", "cmaes", 1): rec}

@@ -34,7 +34,6 @@ plot), ``_report``; ``compare`` (``python -m jaxquad.tuning.compare``: GA vs CMA
 bundled jobs).
 """
 
-from jaxquad.tuning._checkpoint import RefineState
 from jaxquad.tuning._genome import LAW_GAINS, gains_to_genome, genome_to_gains
 from jaxquad.tuning._job import (
     DEFAULT_BOUNDS,
@@ -53,6 +52,7 @@ from jaxquad.tuning._objective import (
     objective_settings,
     plant_draws,
 )
+from jaxquad.tuning._refine import RefineState
 from jaxquad.tuning._report import report
 from jaxquad.tuning._run import run_job
 

@@ -3,7 +3,7 @@
 One ``.npz`` holds ``meta`` (JSON: the job's source hash, its search settings, its phase,
 the history and refinement rows so far, their timings) and every array of the search
 state (the GA's under ``ga.``, CMA-ES's under ``cmaes.``) and, during the refinement, of
-:class:`RefineState`, each under its field path (``ga.best_x``, ``cmaes.cov``,
+``_refine.RefineState``, each under its field path (``ga.best_x``, ``cmaes.cov``,
 ``refine.opt_state[1][0].mu``, ...). It is written through :func:`jaxquad._io.atomic_write`,
 so a reader sees the old checkpoint or the new one. A checkpoint that cannot be read back
 whole is a :class:`JobError` naming the file.
@@ -15,7 +15,6 @@ import io
 import json
 import os
 import zipfile
-from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -23,20 +22,10 @@ import numpy as np
 
 from jaxquad._io import atomic_write
 from jaxquad.tuning._job import JobError
+from jaxquad.tuning._refine import RefineState
 
 FILE = "checkpoint.npz"
 META_KEYS = ("source_hash", "phase", "history", "refine")
-
-
-class RefineState(NamedTuple):
-    """The gradient refinement's carry (a pytree): the iterate, Adam's state, the steps
-    taken and the best iterate seen with its objective."""
-
-    params: jax.Array  # (D,) log-gains
-    opt_state: Any  # optax state of clip_by_global_norm + adam
-    step: jax.Array  # () int32, steps taken
-    best_params: jax.Array  # (D,) the iterate with the lowest objective so far
-    best_objective: jax.Array  # () its objective (+inf before the first step)
 
 
 def checkpoint_path(out) -> str:

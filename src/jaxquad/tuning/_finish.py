@@ -1,9 +1,9 @@
 """The finish phase: choose the gains, evaluate them on held-out winds, write the outputs.
 
 The search's best (the GA's or CMA-ES's) is kept unless the refinement found a lower
-objective. Held-out evaluation
-flies the tuned and the paper's gains on the nominal plant over the held-out gust seeds,
-on each held-out path (``jaxquad._summary.evaluate_table``). Outputs in the job folder:
+objective. Held-out evaluation flies the tuned gains on the nominal plant over the
+held-out gust seeds, on each held-out path, plant and delay (``[heldout]``), and the
+paper's gains on the job's own plant and delay (:func:`heldout_tables`). Outputs in the job folder:
 
     best_gains.json   the tuned gains (all six, a gains file for ``--gains``)
     heldout.json      per held-out path, law and mean wind speed: tuned vs paper gains
@@ -26,7 +26,7 @@ import numpy as np
 
 import jaxquad as jq
 from jaxquad._io import finite_or_none, machine_info, write_csv, write_json
-from jaxquad._summary import evaluate_table
+from jaxquad._summary import summarize
 from jaxquad.tuning._genome import genome_to_gains
 from jaxquad.tuning._objective import (
     n_train_winds,
@@ -36,7 +36,7 @@ from jaxquad.tuning._objective import (
 )
 
 HISTORY_COLUMNS = ("generation", "best", "median", "worst_finite", "frac_diverged", "best_so_far")
-REFINE_COLUMNS = ("step", "objective", "grad_norm")
+REFINE_COLUMNS = ("step", "objective", "grad_norm", "tries", "accepted")
 
 
 def write_history(out, meta) -> None:
@@ -49,41 +49,67 @@ def write_refine(out, meta) -> None:
 
 def _choose(ctx, meta, state):
     """(J of the search's best, the refinement's best, whether it is kept, the final
-    genome)."""
+    genome). The search's J is the one its population evaluation gave (``best_f``), so a
+    job without refinement compiles no single-genome objective."""
     search_best_x = replicated(jnp.asarray(state.best_x, ctx.dtype))
-    j_search = float(ctx.single(search_best_x))
+    j_search = float(state.best_f)
     refined = meta.get("refine_best", {"objective": math.inf, "genome": None})
     keep = refined["genome"] is not None and refined["objective"] < j_search
     x_final = jnp.asarray(refined["genome"], ctx.dtype) if keep else search_best_x
     return j_search, refined, keep, x_final
 
 
+def _per_flight_ise(costs) -> list:
+    """Each flight's ISE, None where it diverged (JSON has no penalty to mistake)."""
+    ise, div = np.asarray(costs.ise, np.float64).ravel(), np.asarray(costs.diverged).ravel()
+    return [None if d else float(v) for v, d in zip(ise, div, strict=True)]
+
+
+def _path_block(job, name, tuned, paper, winds) -> dict:
+    """One held-out path: its cells (plant x delay x law: the tuned gains' summary rows and
+    per-flight ISE) and, on the job's plant at its delay, the legacy "tuned" and "paper"
+    rows. Every delay of a (plant, law) flies one compiled loop, the longest delay sizing
+    the delay line (docs/model.md §14)."""
+    line = max(job.heldout_delays)
+    n_seeds = len(job.heldout_seeds)
+    block = {"trained": name in job.paths, "tuned": [], "paper": [], "cells": []}
+    for plant in job.heldout_plants:
+        base = job.path_config(name, plant)
+        if line > 0:
+            base = base.replace(control="sampled", delay=line)
+        for law in job.laws:
+            cfg = base.replace(law=law)
+            for d in job.heldout_delays:
+                kw = {"delay": d} if line > 0 else {}
+                costs = jq.evaluate(tuned, cfg, winds, **kw)
+                rows = summarize(costs, law, job.mean_speeds, n_seeds)
+                cell = {"plant": plant, "delay": d, "law": law, "rows": rows}
+                block["cells"].append({**cell, "ise": _per_flight_ise(costs)})
+                if plant == job.config.plant and d == job.config.delay:
+                    block["tuned"] += rows
+                    paper_costs = jq.evaluate(paper, cfg, winds, **kw)
+                    block["paper"] += summarize(paper_costs, law, job.mean_speeds, n_seeds)
+    return block
+
+
 def heldout_tables(job, tuned: jq.Gains, dtype) -> dict:
-    """heldout.json: the summary rows of the tuned and the paper's gains on the held-out
-    winds, per held-out path (``paths``: {name: {"trained", "tuned", "paper"}}, in the
-    job's order), with the training and held-out path names and the shared settings."""
+    """heldout.json: per held-out path (``paths``: {name: {"trained", "tuned", "paper",
+    "cells"}}, in the job's order) the tuned gains on every held-out plant and delay
+    (``cells``, with each flight's ISE for paired comparisons), and the tuned and the
+    paper's gains on the job's own plant and delay ("tuned", "paper"); with the training
+    and held-out path names and the shared settings."""
     paper = jq.Gains.paper(dtype)
-
-    def table(gains, config):
-        return evaluate_table(
-            gains, config, job.laws, job.mean_speeds, job.heldout_seeds, job.turbulence,
-            job.direction,
-        )  # fmt: skip
-
-    per_path = {}
-    for name in job.heldout_paths:
-        config = job.path_config(name)
-        per_path[name] = {
-            "trained": name in job.paths,
-            "tuned": table(tuned, config),
-            "paper": table(paper, config),
-        }
+    winds = jq.wind_batch(job.mean_speeds, job.heldout_seeds, job.direction, job.turbulence)
+    per_path = {name: _path_block(job, name, tuned, paper, winds) for name in job.heldout_paths}
     return {
         "train_paths": list(job.paths),
         "heldout_paths": list(job.heldout_paths),
         "mean_speeds": list(job.mean_speeds),
         "seeds": list(job.heldout_seeds),
         "turbulence": job.turbulence,
+        "delays": list(job.heldout_delays),
+        "plants": list(job.heldout_plants),
+        "flight_order": "per cell: mean speed-major, then gust seed",
         "tuned_gains": tuned.to_dict(),
         "paper_gains": paper.to_dict(),
         "paths": per_path,
@@ -101,7 +127,7 @@ def _summary(ctx, j_ga, refined, keep) -> dict:
         "objective_refined": finite_or_none(refined["objective"]),
         "kept": "refined" if keep else "ga",
         "objective_final": refined["objective"] if keep else j_ga,
-        **paper_objective(job, ctx.single, ctx.population),
+        **paper_objective(job, ctx.population),
         "penalty": job.config.penalty,
         "generations": job.generations,
         "population": job.ga.pop_size,
@@ -130,6 +156,8 @@ def objective_label(job) -> str:
     terms = "ISE"
     if job.effort_weight:
         terms += " + effort term"
+    if job.saturation_weight:
+        terms += " + saturation term"
     if job.pitch_weight:
         terms += " + pitch term"
     if job.roll_weight:

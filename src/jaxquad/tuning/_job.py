@@ -28,6 +28,7 @@ import numpy as np
 import jaxquad as jq
 from jaxquad._cmaes import CMAParams
 from jaxquad._config import FIELDS as CONFIG_FIELDS
+from jaxquad._config import PLANTS
 from jaxquad._ga import GAParams
 from jaxquad.tuning._genome import LAW_GAINS
 from jaxquad.tuning._job_paths import WAYPOINT_KEYS, paths_section, waypoint
@@ -73,11 +74,16 @@ class Job:
     pitch_weight: float = 0.0
     roll_limit: float = 0.6
     roll_weight: float = 0.0
+    saturation_weight: float = 0.0
     mass_scale_range: tuple | None = None
     drag_scale_range: tuple | None = None
     search: str = "ga"  # [search] method, one of SEARCHES
     search_seed: int | None = None  # [search] seed; None: the job's seed
     sigma: float = DEFAULT_SIGMA  # [search] sigma (cmaes)
+    backtracks: int = 3  # [refine] backtracks: halvings of a refinement step
+    heldout_delays: tuple = ()  # [heldout] delays [s], the job's config.delay first
+    heldout_plants: tuple = ()  # [heldout] plants, the job's config.plant first
+    config_fields: tuple = ()  # the [config] table's (field, value) pairs, sorted
 
     @property
     def search_key(self) -> int:
@@ -109,29 +115,45 @@ class Job:
         job builds and flies runs inside it (docs/model.md §19)."""
         return jax.enable_x64(self.x64)
 
-    def path_config(self, name: str) -> jq.Config:
-        """The job's config flying the path ``name`` (a built-in or one of its waypoint
-        paths): the config itself for its own ``config.path`` (path_params included),
-        else the config with that path and no path_params."""
-        if isinstance(self.config.path, str) and name == self.config.path:
-            return self.config
+    def path_config(self, name: str, plant: str | None = None) -> jq.Config:
+        """The job's config (on ``plant``, default its own: :meth:`plant_config`) flying
+        the path ``name`` (a built-in or one of its waypoint paths): the config itself for
+        its own ``config.path`` (path_params included), else the config with that path
+        and no path_params."""
+        base = self.config if plant is None else self.plant_config(plant)
+        if isinstance(base.path, str) and name == base.path:
+            return base
         for wp_name, times, points in self.waypoints:
             if wp_name == name:
-                return self.config.replace(path=waypoint(times, points), path_params=())
-        return self.config.replace(path=name, path_params=())
+                return base.replace(path=waypoint(times, points), path_params=())
+        return base.replace(path=name, path_params=())
+
+    def plant_config(self, plant: str) -> jq.Config:
+        """The job's config on ``plant``: the config itself for its own plant, else the
+        scenario's preset on that plant with the job's [config] fields on top (the flight
+        preset's side-slip loop belongs to the rigid body, docs/model.md §17)."""
+        if plant == self.config.plant:
+            return self.config
+        fields = dict(self.config_fields, plant=plant)
+        if self.scenario == "flight":
+            return jq.Config.flight(**fields)
+        return jq.Config(**fields)
 
 
 SECTIONS = {
     "": {
         "name", "laws", "tune", "seed", "x64", "config", "wind", "bounds", "ga", "refine",
         "gains", "scenario", "objective", "randomize", "paths", "heldout_paths", "waypoints",
-        "search",
+        "search", "heldout",
     },
+    "heldout": {"delays", "plants"},
     "search": {"method", "seed", "sigma"},
     "wind": {"mean_speeds", "train_seeds", "heldout_seeds", "turbulence", "direction"},
     "ga": {"population", "generations", "checkpoint_every", *GAParams._fields} - {"pop_size"},
-    "refine": {"steps", "learning_rate", "clip_norm"},
-    "objective": {"effort", "pitch_limit", "pitch_weight", "roll_limit", "roll_weight"},
+    "refine": {"steps", "learning_rate", "clip_norm", "backtracks"},
+    "objective": {
+        "effort", "pitch_limit", "pitch_weight", "roll_limit", "roll_weight", "saturation",
+    },
     "randomize": {"mass_scale", "drag_scale"},
     "waypoints": set(WAYPOINT_KEYS),  # the keys of each [waypoints.NAME]
 }  # fmt: skip
@@ -180,12 +202,35 @@ def _config_section(raw, scenario) -> dict:
         config = (jq.Config.flight if scenario == "flight" else jq.Config)(**cfg_raw)
     except (ValueError, TypeError) as e:
         raise JobError(str(e)) from None
-    return dict(config=config)
+    return dict(config=config, config_fields=tuple(sorted(cfg_raw.items())))
+
+
+def _heldout_section(raw, config) -> dict:
+    """[heldout]: the delays [s] and plants the held-out tables fly besides the job's own
+    (docs/tuning.md); each delay a multiple of dt within the delay line the tables size
+    to the longest, each plant one of PLANTS."""
+    sec = raw.get("heldout", {})
+    delays = sec.get("delays", [config.delay])
+    if not isinstance(delays, list) or not delays:
+        raise JobError("heldout.delays: expected a non-empty list of delays [s]")
+    delays = [float(_num(f"heldout.delays[{i}]", d, lo=0)) for i, d in enumerate(delays)]
+    for d in delays:
+        try:
+            config.replace(control="sampled" if d > 0 else config.control, delay=d)
+        except ValueError as e:
+            raise JobError(f"heldout.delays: {e}") from None
+    plants = sec.get("plants", [config.plant])
+    if not isinstance(plants, list) or not plants or any(p not in PLANTS for p in plants):
+        raise JobError(f"heldout.plants: expected a non-empty list from {list(PLANTS)}")
+    order = lambda xs, first: (first, *dict.fromkeys(x for x in xs if x != first))  # noqa: E731
+    return dict(
+        heldout_delays=order(delays, config.delay), heldout_plants=order(plants, config.plant)
+    )
 
 
 def _objective_section(raw) -> dict:
-    """[objective]: effort, pitch-limit and roll-limit terms of the flight cost
-    (docs/model.md §19)."""
+    """[objective]: effort, pitch-limit, roll-limit and saturation terms of the flight cost
+    (docs/tuning.md)."""
     obj = raw.get("objective", {})
     limit = obj.get("pitch_limit", 0.6)
     return dict(
@@ -196,6 +241,7 @@ def _objective_section(raw) -> dict:
             _num("objective.roll_limit", obj.get("roll_limit", 0.6), lo=0, open_lo=True)
         ),
         roll_weight=float(_num("objective.roll_weight", obj.get("roll_weight", 0.0), lo=0)),
+        saturation_weight=float(_num("objective.saturation", obj.get("saturation", 0.0), lo=0)),
     )
 
 
@@ -306,13 +352,15 @@ def with_search(job: Job, method=None, seed=None) -> Job:
 
 
 def _refine_section(raw) -> dict:
-    """[refine]: optax Adam steps, learning rate and gradient clipping norm."""
+    """[refine]: the refinement's steps, Adam's learning rate, the gradient clipping norm
+    and the halvings a step may try before it is rejected (``_refine``)."""
     ref = raw.get("refine", {})
     lr = ref.get("learning_rate", 0.02)
     return dict(
         refine_steps=_num("refine.steps", ref.get("steps", 40), lo=0, integer=True),
         learning_rate=float(_num("refine.learning_rate", lr, lo=0, open_lo=True)),
         clip_norm=float(_num("refine.clip_norm", ref.get("clip_norm", 1.0), lo=0, open_lo=True)),
+        backtracks=_num("refine.backtracks", ref.get("backtracks", 3), lo=0, integer=True),
     )
 
 
@@ -323,10 +371,11 @@ def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
     """Validate a parsed TOML job; ``raw_bytes`` (the file) gives the job's source hash,
     which ties a checkpoint to the file that made it."""
     _check_keys("", raw)
-    for s in ("wind", "ga", "refine", "objective", "randomize", "search"):
+    for s in ("wind", "ga", "refine", "objective", "randomize", "search", "heldout"):
         _check_keys(s, raw.get(s, {}))
     kw = _identity(raw, default_name)
     kw.update(_config_section(raw, kw["scenario"]))
+    kw.update(_heldout_section(raw, kw["config"]))
     kw.update(paths_section(raw, kw["config"]))
     kw.update(_objective_section(raw))
     kw.update(_randomize_section(raw))
@@ -361,6 +410,44 @@ def bundled_jobs() -> tuple[str, ...]:
     """Names of the jobs installed with the package (``jaxquad tune NAME``)."""
     folder = resources.files("jaxquad.jobs")
     return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
+
+
+def _raw_bytes(spec: str) -> tuple[bytes, str, str]:
+    """(the TOML bytes, where they come from, the default name) of a job file or a
+    bundled job's name."""
+    if os.path.isfile(spec):
+        try:
+            with open(spec, "rb") as fh:
+                return fh.read(), spec, os.path.splitext(os.path.basename(spec))[0]
+        except OSError as e:
+            raise JobError(f"{spec}: cannot read ({e.strerror})") from None
+    names = bundled_jobs()
+    if spec in names:
+        resource = resources.files("jaxquad.jobs") / f"{spec}.toml"
+        return resource.read_bytes(), f"bundled job {spec}", spec
+    raise JobError(
+        f"job: {spec!r} is neither a file nor a bundled job; bundled: {', '.join(names)}"
+    )
+
+
+def with_overrides(spec: str, name: str, overrides: dict) -> Job:
+    """The job ``spec`` names with some keys replaced (``{"ga.population": 32,
+    "wind.train_seeds": "0-7"}``: dotted keys into its tables) and renamed ``name``: a
+    variant for a study, validated like a file (its source hash is that of the job's bytes
+    and the overrides, so its checkpoints are its own)."""
+    raw_bytes, where, _ = _raw_bytes(spec)
+    raw = tomllib.loads(raw_bytes.decode())
+    for key, value in overrides.items():
+        *tables, leaf = key.split(".")
+        node = raw
+        for t in tables:
+            node = node.setdefault(t, {})
+            if not isinstance(node, dict):
+                raise JobError(f"{where}: override {key!r}: {t!r} is not a table")
+        node[leaf] = value
+    raw["name"] = name
+    tag = repr(sorted(overrides.items())).encode()
+    return parse_job(raw, name, raw_bytes + b"\n# overrides " + tag)
 
 
 def find_job(spec: str) -> Job:

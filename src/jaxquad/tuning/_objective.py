@@ -58,12 +58,16 @@ def plant_draws(job: Job, n_flights: int, dtype=None):
 
 
 def flight_cost(costs: jq.Costs, job: Job):
-    """Per-flight cost: ISE + effort x effort + pitch_weight x max(0, peak_pitch -
-    pitch_limit)^2, the penalty alone (``costs.ise``) for a diverged flight. With both
-    weights 0 it is ``costs.ise`` itself (the paper's objective, bit for bit)."""
+    """Per-flight cost: ISE + effort x effort + saturation x the fraction of saturated
+    steps + pitch_weight x max(0, peak_pitch - pitch_limit)^2 + roll_weight x max(0,
+    peak_roll - roll_limit)^2, the penalty alone (``costs.ise``) for a diverged flight.
+    With every weight 0 it is ``costs.ise`` itself (the paper's objective, bit for bit)."""
     extra = None
     if job.effort_weight:
         extra = job.effort_weight * costs.effort
+    if job.saturation_weight:
+        term = job.saturation_weight * costs.saturation
+        extra = term if extra is None else extra + term
     for weight, peak, limit in (
         (job.pitch_weight, costs.peak_pitch, job.pitch_limit),
         (job.roll_weight, costs.peak_roll, job.roll_limit),
@@ -167,7 +171,7 @@ def paper_note(j: float, div: float, penalty: float) -> str | None:
     )
 
 
-def paper_objective(job: Job, single, population) -> dict:
+def paper_objective(job: Job, population) -> dict:
     """J of the paper's gains on the training batch, the fraction of its flights that
     diverged and, when some did, a note that J is then made of the divergence penalty.
     All None when the job's fixed gains are not the paper's (J would mean another set)."""
@@ -177,9 +181,9 @@ def paper_objective(job: Job, single, population) -> dict:
         return {"objective_paper": None, "objective_paper_diverged": None,
                 "objective_paper_note": None}  # fmt: skip
     genome = replicated(gains_to_genome(paper, job.tune).astype(dtype))
-    j = float(single(genome))
     # the population objective is compiled for pop_size individuals: fly P copies
-    div = float(population(jnp.tile(genome, (job.ga.pop_size, 1)))[1])
+    js, div = population(jnp.tile(genome, (job.ga.pop_size, 1)))
+    j, div = float(js[0]), float(div)
     note = paper_note(j, div, job.config.penalty)
     return {"objective_paper": j, "objective_paper_diverged": div, "objective_paper_note": note}
 
@@ -200,6 +204,7 @@ def objective_settings(job: Job) -> dict:
         "train_flights": n_flights,
         "objective": {
             "effort": job.effort_weight,
+            "saturation": job.saturation_weight,
             "pitch_limit": job.pitch_limit,
             "pitch_weight": job.pitch_weight,
             "roll_limit": job.roll_limit,

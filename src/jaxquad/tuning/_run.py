@@ -3,8 +3,8 @@
 Phases search -> refine -> heldout -> done, the search phase named by its method ("ga" or
 "cmaes", ``_search.py``). The search (the GA, ``jaxquad._ga``, one jit-compiled ask /
 evaluate / tell per generation; or CMA-ES, ``jaxquad._cmaes``) looks for log-gains within
-the bounds; Adam (optax, with global-norm clipping) then refines its best through the
-differentiable rollout, clipped to the same box, keeping the best iterate. The job
+the bounds; the refinement (``_refine``: Adam steps through the differentiable rollout,
+each kept only where the objective falls) then starts from its best. The job
 checkpoints every ``checkpoint_every`` generations / steps and at each phase's end, so a
 killed job resumed with ``resume=True`` produces bitwise the same results as an
 uninterrupted one (docs/model.md §19).
@@ -19,12 +19,10 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from jaxquad._io import remove_orphans
-from jaxquad.tuning import _finish
+from jaxquad.tuning import _finish, _refine
 from jaxquad.tuning._checkpoint import (
-    RefineState,
     damaged,
     load_checkpoint,
     restore,
@@ -34,6 +32,7 @@ from jaxquad.tuning._job import Job, JobError
 from jaxquad.tuning._lock import job_lock
 from jaxquad.tuning._log import Log
 from jaxquad.tuning._objective import make_objective, replicated
+from jaxquad.tuning._refine import RefineState
 from jaxquad.tuning._search import Search, make_search
 
 
@@ -173,33 +172,12 @@ def _search_phase(ctx: RunContext, meta, state):
 # --------------------------------------------------------------------------- refinement
 
 
-def _refine_step_fn(ctx: RunContext, opt):
-    """One jit-compiled Adam step on the log-gains; non-finite gradient entries are 0."""
-    value_and_grad = jax.jit(jax.value_and_grad(ctx.single))
-    lower, upper = ctx.lower, ctx.upper
-
-    @jax.jit
-    def refine_step(s: RefineState):
-        j, g = value_and_grad(s.params)
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
-        better = j < s.best_objective
-        best_params = jnp.where(better, s.params, s.best_params)
-        best_objective = jnp.where(better, j, s.best_objective)
-        upd, opt_state = opt.update(g, s.opt_state, s.params)
-        x = jnp.clip(optax.apply_updates(s.params, upd), lower, upper)
-        new = RefineState(x, opt_state, s.step + 1, best_params, best_objective)
-        return new, j, optax.tree.norm(g)
-
-    return refine_step
-
-
 def _refine_start(ctx: RunContext, meta, state, arrays, opt) -> RefineState:
-    """The refinement's state: from the checkpoint, else at the GA's best."""
-    x0 = jnp.asarray(state.best_x, ctx.dtype)
-    inf = jnp.asarray(math.inf, ctx.dtype)
-    template = RefineState(x0, opt.init(x0), jnp.asarray(0, jnp.int32), x0, inf)
+    """The refinement's state: from the checkpoint, else at the search's best."""
+    x0 = replicated(jnp.asarray(state.best_x, ctx.dtype))
+    template = _refine.init(x0, jnp.asarray(math.inf, ctx.dtype), opt)
     if not any(k.startswith("refine") for k in arrays):
-        return replicated(template)
+        return replicated(_refine.init(x0, ctx.single(x0), opt))
     carry = restore(ctx.out, arrays, "refine", template)
     if int(carry.step) != len(meta["refine"]):
         raise damaged(ctx.out, f"refine step {int(carry.step)} but {len(meta['refine'])} rows")
@@ -207,28 +185,30 @@ def _refine_start(ctx: RunContext, meta, state, arrays, opt) -> RefineState:
 
 
 def _refine_phase(ctx: RunContext, meta, state, arrays) -> None:
-    """Adam steps until ``job.refine_steps``; records the best of them and the last
-    iterate as meta["refine_best"], then moves to the held-out phase."""
+    """Refinement steps (``_refine``) until ``job.refine_steps`` or the first step that
+    finds no lower J; records the kept iterate as meta["refine_best"], then moves to the
+    held-out phase."""
     job = ctx.job
-    opt = optax.chain(optax.clip_by_global_norm(job.clip_norm), optax.adam(job.learning_rate))
+    opt = _refine.optimizer(job.learning_rate, job.clip_norm)
     carry = _refine_start(ctx, meta, state, arrays, opt)
-    refine_step = _refine_step_fn(ctx, opt)
-    while len(meta["refine"]) < job.refine_steps:
+    value_and_grad = jax.jit(jax.value_and_grad(ctx.single))
+    while len(meta["refine"]) < job.refine_steps and not meta.get("refine_stopped"):
         t0 = time.perf_counter()
-        carry, j, gn = jax.block_until_ready(refine_step(carry))
+        carry, row = _refine.step(
+            carry, value_and_grad, ctx.single, opt, ctx.lower, ctx.upper, job.backtracks
+        )
         meta["timings"]["refine"].append(time.perf_counter() - t0)
-        row = {"step": len(meta["refine"]), "objective": float(j), "grad_norm": float(gn)}
-        meta["refine"].append(row)
+        meta["refine"].append({"step": len(meta["refine"]), **row})
+        meta["refine_stopped"] = not row["accepted"]
         k = len(meta["refine"])
-        ctx.log.progress(f"{job.name} refine", k, job.refine_steps, f"J {float(j):.5g}")
-        if _due(k, job.refine_steps, job.checkpoint_every):
+        what = f"J {row['objective']:.5g}" + ("" if row["accepted"] else ", no lower J: stops")
+        ctx.log.progress(f"{job.name} refine", k, job.refine_steps, what)
+        if _due(k, job.refine_steps, job.checkpoint_every) or meta["refine_stopped"]:
             checkpoint(ctx, meta, state, carry)
-    j_last = float(ctx.single(carry.params))  # the last iterate is evaluated too
-    if float(carry.best_objective) < j_last:
-        x_best, j_best = carry.best_params, float(carry.best_objective)
-    else:
-        x_best, j_best = carry.params, j_last
-    meta["refine_best"] = {"objective": j_best, "genome": np.asarray(x_best).tolist()}
+    meta["refine_best"] = {
+        "objective": float(carry.objective),
+        "genome": np.asarray(carry.params).tolist(),
+    }
     meta["phase"] = "heldout"
     checkpoint(ctx, meta, state, carry)
     _finish.write_refine(ctx.out, meta)

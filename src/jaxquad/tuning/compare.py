@@ -18,10 +18,15 @@ one cut short resumes from its checkpoint; with ``--keep``, a run whose folder i
 (the folders are git-ignored) keeps its record in ``OUT/compare.json`` and is not run
 again. After every run the comparison is rewritten:
 ``OUT/compare.json`` (one record per run, and per job and method the aggregates) and
-``OUT/compare.md`` (the tables). A method *wins* a job when its mean held-out ISE over the
-seeds is lower by more than ``TIE`` (1 %) and it loses neither a held-out flight (total
-diverged over the seeds and paths) nor delay margin (the smallest over seeds and laws)
-against the other; else neither wins, and the job keeps the GA.
+``OUT/compare.md`` (the tables). Between two methods, on the seeds both finished
+(:func:`decide`):
+
+1. the one that loses fewer held-out flights wins, counted over every seed run's held-out
+   table on the job's plant at each held-out delay (the training delay and the preset's);
+2. at equal count, the lower held-out ISE paired per flight wins: the geometric mean of
+   the per-flight ISE ratios over the flights both fly (heldout.json keeps each flight's
+   ISE), where a mean within ``TIE`` (1 %) of 1 is a tie;
+3. then the larger smallest delay margin wins; else neither, and the job keeps the GA.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ import math
 import os
 import sys
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -49,11 +55,47 @@ def run_folder(runs, job_name, method, seed) -> str:
     return os.path.join(runs, job_name, f"{method}-seed{seed}")
 
 
-def _job(job_name, method, seed):
-    """The job (bundled name or file) with its search method and seed replaced."""
-    from jaxquad import tuning
+class Arm(NamedTuple):
+    """A variant of a job for a study: ``base`` (a bundled job or file) with dotted-key
+    ``overrides``, run as the job ``<base name>-<name>``."""
 
-    return tuning.with_search(tuning.find_job(job_name), method, seed)
+    name: str
+    base: str
+    overrides: tuple  # ((dotted key, value), ...)
+
+
+def parse_arm(text: str, base: str) -> Arm:
+    """'NAME:key=value;key=value' (values as TOML would read them: numbers, quoted
+    strings, lists) -> an :class:`Arm` of ``base``."""
+    import tomllib
+
+    name, sep, body = text.partition(":")
+    if not sep or not name.strip():
+        raise SystemExit(f"--arm: expected NAME:key=value;key=value, got {text!r}")
+    pairs = []
+    for item in filter(None, (i.strip() for i in body.split(";"))):
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise SystemExit(f"--arm {name}: expected key=value, got {item!r}")
+        try:
+            pairs.append((key.strip(), tomllib.loads(f"v = {value.strip()}")["v"]))
+        except tomllib.TOMLDecodeError:
+            raise SystemExit(f"--arm {name}: {value.strip()!r} is not a TOML value") from None
+    return Arm(name.strip(), base, tuple(pairs))
+
+
+def _job(spec, method, seed):
+    """The job (bundled name, file, or :class:`Arm`) with its search method and seed
+    replaced."""
+    from jaxquad import tuning
+    from jaxquad.tuning._job import with_overrides
+
+    if isinstance(spec, Arm):
+        base = tuning.find_job(spec.base).name
+        job = with_overrides(spec.base, f"{base}-{spec.name}", dict(spec.overrides))
+    else:
+        job = tuning.find_job(spec)
+    return tuning.with_search(job, method, seed)
 
 
 def _finished(out, job) -> bool:
@@ -79,7 +121,10 @@ def robustness_of(job, gains: dict) -> list:
     from jaxquad import robustness
 
     with job.precision():
-        config = jq.Config.flight() if job.scenario == "flight" else jq.Config()
+        # the job's own loop (its [config] options) at the scenario's delay, not the
+        # training delay; the margin walk flies its own grid of delays
+        delay = (jq.Config.flight() if job.scenario == "flight" else jq.Config()).delay
+        config = job.config.replace(delay=delay, penalty=jq.Config().penalty)
         g = jq.Gains.from_dict(gains)
         winds = jq.wind_batch(job.mean_speeds, job.heldout_seeds, job.direction, job.turbulence)
         return robustness.assess(g, config, winds, job.laws)
@@ -116,29 +161,13 @@ def one_run(job_name, method, seed, runs, log=None) -> dict:
     return record(job, out)
 
 
-def _heldout(heldout) -> dict:
-    """Pooled over every held-out path, law and speed: the mean ISE of the flights that
-    flew, their count, and the diverged count; and the same per path."""
-
-    def pool(rows):
-        flown = sum(r["n_seeds"] - r["n_diverged"] for r in rows)
-        total = sum(r["ise_mean"] * (r["n_seeds"] - r["n_diverged"]) for r in rows if r["ise_mean"]
-                    is not None)  # fmt: skip
-        return {"ise_mean": total / flown if flown else None, "n_flown": flown,
-                "n_diverged": sum(r["n_diverged"] for r in rows)}  # fmt: skip
-
-    blocks = heldout["paths"]
-    every = [r for b in blocks.values() for r in b["tuned"]]
-    return {"all": pool(every), "paths": {n: pool(b["tuned"]) for n, b in blocks.items()}}
-
-
 def record(job, out) -> dict:
-    """One run's record from its folder: objectives, held-out pools, robustness, time."""
+    """One run's record from its folder: objectives, held-out flights (each flight's ISE
+    on the job's plant at every held-out delay), robustness, time."""
     summary = read_json(os.path.join(out, "summary.json"), "tuning summary")
-    heldout = read_json(os.path.join(out, "heldout.json"), "held-out table")
+    held = flights(read_json(os.path.join(out, "heldout.json"), "held-out table"))
     rob = read_json(os.path.join(out, "robustness.json"), "robustness")
     timings = read_json(os.path.join(out, "timings.json"), "timings")
-    gens = timings["seconds_per_generation"]
     return {
         "job": job.name,
         "method": job.search,
@@ -149,13 +178,16 @@ def record(job, out) -> dict:
         "objective_search": summary["objective_ga"],
         "objective_final": summary["objective_final"],
         "kept": summary["kept"],
-        "heldout": _heldout(heldout),
+        "heldout": {
+            "lost": sum(v is None for f in held.values() for v in f),
+            "flights": sum(len(f) for f in held.values()),
+        },
+        "flights": held,
         "delay_margin": {str(e["law"]): e["delay_margin"] for e in rob["laws"]},
         "corners_diverged": sum(c["n_diverged"] for e in rob["laws"] for c in e["corners"]),
         "nominal_diverged": sum(e["nominal"]["n_diverged"] for e in rob["laws"]),
         "robustness_command": rob["command"],
-        "seconds_search": float(sum(gens)),
-        "seconds_refine": float(sum(timings["seconds_per_refine_step"])),
+        "seconds": float(timings["seconds_this_run"]),
         "gains": read_json(os.path.join(out, "best_gains.json"), "tuned gains"),
     }
 
@@ -164,61 +196,115 @@ def _margin(v) -> float:
     return -math.inf if v is None else v
 
 
+def flights(heldout, plant=None) -> dict:
+    """{"path|plant|delay|law": [each flight's ISE, None where it diverged]} of a
+    heldout.json, on ``plant`` (default the job's, its first) at every held-out delay."""
+    plant = plant or heldout["plants"][0]
+    return {
+        f"{name}|{c['plant']}|{c['delay']:g}|{c['law']}": c["ise"]
+        for name, block in heldout["paths"].items()
+        for c in block["cells"]
+        if c["plant"] == plant
+    }
+
+
+def decide(runs_a, runs_b, margins_a, margins_b) -> dict:
+    """The criterion of the module's docstring between two lists of seed runs, paired by
+    position: ``runs_*`` their :func:`flights`, ``margins_*`` each run's smallest delay
+    margin [s] (None: none). Returns {"winner": "a", "b" or None, "by": the rule that
+    decided (or None), "lost": (a's, b's), "flights": of each, "geomean": a's ISE over b's
+    per flight (None without common flights), "margin": (a's, b's) smallest}."""
+    if len(runs_a) != len(runs_b) or not runs_a:
+        raise ValueError("compare.decide: needs the same number of seed runs on each side")
+    lost, total, logs = [0, 0], [0, 0], []
+    for fa, fb in zip(runs_a, runs_b, strict=True):
+        if fa.keys() != fb.keys():
+            raise ValueError("compare.decide: the held-out tables fly different cells")
+        for key, a in fa.items():
+            b = fb[key]
+            lost[0] += sum(v is None for v in a)
+            lost[1] += sum(v is None for v in b)
+            total[0] += len(a)
+            total[1] += len(b)
+            logs += [math.log(x / y) for x, y in zip(a, b, strict=True)
+                     if x is not None and y is not None and x > 0 and y > 0]  # fmt: skip
+    geomean = math.exp(sum(logs) / len(logs)) if logs else None
+    ma = min((_margin(m) for m in margins_a), default=-math.inf)
+    mb = min((_margin(m) for m in margins_b), default=-math.inf)
+    out = {"lost": tuple(lost), "flights": tuple(total), "geomean": geomean,
+           "margin": tuple(None if m == -math.inf else m for m in (ma, mb))}  # fmt: skip
+    if lost[0] != lost[1]:
+        return {"winner": "a" if lost[0] < lost[1] else "b", "by": "flights lost", **out}
+    if geomean is not None and abs(math.log(geomean)) >= -math.log(1 - TIE):
+        return {"winner": "a" if geomean < 1 else "b", "by": "paired ISE", **out}
+    if ma != mb:
+        return {"winner": "a" if ma > mb else "b", "by": "delay margin", **out}
+    return {"winner": None, "by": None, **out}
+
+
 def aggregate(records) -> dict:
     """Per job and method: means over the seeds that every method of the job finished
     (paired seeds), totals of diverged flights, the smallest delay margin; and per job
-    the verdict of the rule in the module's docstring."""
+    :func:`decide` between the two methods."""
     out = {}
     for job in dict.fromkeys(r["job"] for r in records):
         mine = [r for r in records if r["job"] == job]
         methods = [m for m in METHODS if any(r["method"] == m for r in mine)]
-        paired = set.intersection(*({r["seed"] for r in mine if r["method"] == m} for m in methods))
-        per = {}
+        paired = sorted(
+            set.intersection(*({r["seed"] for r in mine if r["method"] == m} for m in methods))
+        )
+        per, runs = {}, {}
         for method in methods:
-            rs = [r for r in mine if r["method"] == method and r["seed"] in paired]
+            rs = [next(r for r in mine if r["method"] == method and r["seed"] == s)
+                  for s in paired]  # fmt: skip
             if not rs:
                 continue
-            held = [r["heldout"]["all"]["ise_mean"] for r in rs]
+            runs[method] = rs
             margins = [_margin(m) for r in rs for m in r["delay_margin"].values()]
             per[method] = {
-                "seeds": [r["seed"] for r in rs],
+                "seeds": paired,
                 "objective_search_mean": float(np.mean([r["objective_search"] for r in rs])),
                 "objective_final_mean": float(np.mean([r["objective_final"] for r in rs])),
-                "heldout_ise_mean": None if None in held else float(np.mean(held)),
-                "heldout_diverged": sum(r["heldout"]["all"]["n_diverged"] for r in rs),
-                "heldout_flights": sum(
-                    r["heldout"]["all"]["n_flown"] + r["heldout"]["all"]["n_diverged"] for r in rs
-                ),
+                "heldout_diverged": sum(r["heldout"]["lost"] for r in rs),
+                "heldout_flights": sum(r["heldout"]["flights"] for r in rs),
                 "delay_margin_min": None if min(margins) == -math.inf else min(margins),
                 "corners_diverged": sum(r["corners_diverged"] for r in rs),
-                "seconds_mean": float(
-                    np.mean([r["seconds_search"] + r["seconds_refine"] for r in rs])
-                ),  # fmt: skip
+                "seconds_mean": float(np.mean([r["seconds"] for r in rs])),
             }
-        out[job] = {"methods": per, "winner": verdict(per)}
+        verdict = None
+        if set(runs) == set(METHODS):
+            a, b = (runs[m] for m in METHODS)
+            d = decide([r["flights"] for r in a], [r["flights"] for r in b],
+                       [min(map(_margin, r["delay_margin"].values())) for r in a],
+                       [min(map(_margin, r["delay_margin"].values())) for r in b])  # fmt: skip
+            winner = {"a": METHODS[0], "b": METHODS[1]}.get(d["winner"])
+            verdict = {**d, "winner": winner}
+        out[job] = {"methods": per, "decision": verdict}
     return out
 
 
-def _beats(a, b) -> bool:
-    if a["heldout_ise_mean"] is None or b["heldout_ise_mean"] is None:
-        return False
-    return (
-        a["heldout_ise_mean"] < (1 - TIE) * b["heldout_ise_mean"]
-        and a["heldout_diverged"] <= b["heldout_diverged"]
-        and _margin(a["delay_margin_min"]) >= _margin(b["delay_margin_min"])
-        and a["seeds"] == b["seeds"]
-    )
+def _runs_of(records, job, method) -> dict:
+    return {r["seed"]: r for r in records if r["job"] == job and r["method"] == method}
 
 
-def verdict(per) -> str | None:
-    """The method that wins (mean held-out ISE lower by more than TIE, no held-out flight
-    and no delay margin lost, on the same seeds), or None (a tie, or one method not run)."""
-    if set(per) != set(METHODS):
-        return None
-    for a, b in (METHODS, METHODS[::-1]):
-        if _beats(per[a], per[b]):
-            return a
-    return None
+def arm_decisions(records, baseline: str) -> dict:
+    """{job: {method: :func:`decide` of the job's runs (a) against the baseline job's (b)
+    with the same method, on the seeds both finished}} for every job but ``baseline``."""
+    out = {}
+    for job in dict.fromkeys(r["job"] for r in records):
+        if job == baseline:
+            continue
+        for method in METHODS:
+            mine, base = _runs_of(records, job, method), _runs_of(records, baseline, method)
+            seeds = sorted(set(mine) & set(base))
+            if not seeds:
+                continue
+            a, b = [mine[s] for s in seeds], [base[s] for s in seeds]
+            d = decide([r["flights"] for r in a], [r["flights"] for r in b],
+                       [min(map(_margin, r["delay_margin"].values())) for r in a],
+                       [min(map(_margin, r["delay_margin"].values())) for r in b])  # fmt: skip
+            out.setdefault(job, {})[method] = {"seeds": seeds, **d}
+    return out
 
 
 def _num(v, fmt=".4g") -> str:
@@ -229,61 +315,78 @@ def _ms(v) -> str:
     return "none" if v is None else f"{v * 1e3:g}"
 
 
-def markdown(records, agg) -> str:
-    """The per-run table and the per-job summary."""
+def _decision_text(d) -> str:
+    if d is None:
+        return "not decided (a method not run on the same seeds)"
+    gm = "-" if d["geomean"] is None else f"{d['geomean']:.4f}"
+    facts = (
+        f"flights lost {d['lost'][0]} / {d['lost'][1]} of {d['flights'][0]}, paired ISE "
+        f"ratio {METHODS[0]}/{METHODS[1]} {gm}, smallest delay margin "
+        f"{_ms(d['margin'][0])} / {_ms(d['margin'][1])} ms"
+    )
+    if d["winner"] is None:
+        return f"neither ({facts})"
+    return f"**{d['winner']}**, by {d['by']} ({facts})"
+
+
+def _arm_text(d) -> str:
+    gm = "-" if d["geomean"] is None else f"{d['geomean']:.4f}"
+    who = {"a": "the arm", "b": "the baseline", None: "neither"}[d["winner"]]
+    by = f", by {d['by']}" if d["by"] else ""
+    return (
+        f"{who}{by} (seeds {','.join(map(str, d['seeds']))}: flights lost {d['lost'][0]} / "
+        f"{d['lost'][1]} of {d['flights'][0]}, paired ISE arm/baseline {gm}, smallest delay "
+        f"margin {_ms(d['margin'][0])} / {_ms(d['margin'][1])} ms)"
+    )
+
+
+def markdown(records, agg, arms=None, baseline=None) -> str:
+    """The per-run table and the per-job decision."""
     lines = [
         "# GA vs CMA-ES at equal budget",
         "",
-        "Written by `python -m jaxquad.tuning.compare` (jaxquad/tuning/compare.py); the raw",
-        "records are in compare.json. J: the training objective (search best, then after the",
-        "refinement). Held-out: tuned gains on the job's held-out gust seeds and paths, ISE",
-        "pooled over the flights that flew [m^2], diverged of all. Delay margin per law [ms]",
-        "and diverged flights of the four mass/drag corners: `jaxquad robustness` on the job's",
-        "scenario preset over the held-out winds.",
+        "Written by the search comparison (its raw records are in compare.json). J: the",
+        "training objective (search best, then after the refinement). Held-out: the tuned",
+        "gains on the job's held-out gust seeds and paths, on the job's plant at every",
+        "held-out delay; diverged of all. Delay margin per law [ms] and diverged flights of",
+        "the four mass/drag corners: `jaxquad robustness` on the job's scenario preset over",
+        "the held-out winds.",
         "",
-        "| job | search | seed | pop x gens | J search | J final | held-out ISE | held-out "
-        "diverged | delay margin [ms] | corners diverged | search + refine [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| job | search | seed | pop x gens | J search | J final | held-out diverged | "
+        "delay margin [ms] | corners diverged | run [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in records:
-        h = r["heldout"]["all"]
+        h = r["heldout"]
         margins = ", ".join(f"law {k}: {_ms(v)}" for k, v in r["delay_margin"].items())
         lines.append(
             f"| {r['job']} | {r['method']} | {r['seed']} | {r['population']} x "
             f"{r['generations']} | {_num(r['objective_search'])} | {_num(r['objective_final'])} "
-            f"| {_num(h['ise_mean'])} | {h['n_diverged']}/{h['n_flown'] + h['n_diverged']} | "
-            f"{margins} | {r['corners_diverged']} | "
-            f"{r['seconds_search'] + r['seconds_refine']:.0f} |"
+            f"| {h['lost']}/{h['flights']} | {margins} | {r['corners_diverged']} | "
+            f"{r['seconds']:.0f} |"
         )
     lines += [
         "",
-        "Per job and search, over the seeds both searches finished: mean J, mean held-out "
-        "ISE, held-out diverged "
-        "(total), smallest delay margin, corner flights diverged (total). The winner has a "
-        f"mean held-out ISE lower by more than {TIE:.0%} without losing a held-out flight or "
-        "delay margin; otherwise neither wins.",
+        "Decision per job over the seeds both searches finished (the rules of the",
+        "module docstring: flights lost, then paired ISE, then delay margin):",
         "",
-        "| job | search | seeds | mean J search | mean J final | mean held-out ISE | "
-        "held-out diverged | min delay margin [ms] | corners diverged | winner |",
-        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for job, a in agg.items():
-        for method, m in a["methods"].items():
-            lines.append(
-                f"| {job} | {method} | {','.join(map(str, m['seeds']))} | "
-                f"{_num(m['objective_search_mean'])} | {_num(m['objective_final_mean'])} | "
-                f"{_num(m['heldout_ise_mean'])} | {m['heldout_diverged']}/{m['heldout_flights']}"
-                f" | {_ms(m['delay_margin_min'])} | {m['corners_diverged']} | "
-                f"{a['winner'] or 'neither'} |"
-            )
+        lines.append(f"- {job}: {_decision_text(a['decision'])}")
+    if arms:
+        lines += ["", f"Each arm against the baseline {baseline}, same search and seeds:", ""]
+        for job, per in arms.items():
+            for method, d in per.items():
+                lines.append(f"- {job} ({method}): {_arm_text(d)}")
     return "\n".join(lines) + "\n"
 
 
-def write(out, records) -> dict:
+def write(out, records, baseline=None) -> dict:
     agg = aggregate(records)
+    arms = arm_decisions(records, baseline) if baseline else {}
     os.makedirs(out, exist_ok=True)
-    write_json(os.path.join(out, "compare.json"), {"runs": records, "jobs": agg})
-    atomic_write(os.path.join(out, "compare.md"), markdown(records, agg).encode())
+    write_json(os.path.join(out, "compare.json"), {"runs": records, "jobs": agg, "arms": arms})
+    atomic_write(os.path.join(out, "compare.md"), markdown(records, agg, arms, baseline).encode())
     return agg
 
 
@@ -313,8 +416,10 @@ def collect(todo, runs, kept=None) -> list[dict]:
 
 
 def plan(jobs, seeds, seeds_for, methods) -> list[tuple[str, str, int]]:
-    """(job, method, seed) in run order: job by job, seed by seed, each method."""
-    return [(j, m, s) for j in jobs for s in seeds_for.get(j, seeds) for m in methods]
+    """(job, method, seed) in run order: job by job, seed by seed, each method (an
+    :class:`Arm` takes ``seeds``)."""
+    return [(j, m, s) for j in jobs for s in (seeds if isinstance(j, Arm) else
+            seeds_for.get(j, seeds)) for m in methods]  # fmt: skip
 
 
 def _seeds_for(items) -> dict:
@@ -337,6 +442,10 @@ def main(argv=None) -> int:
     p.add_argument("--seeds-for", action="append", default=[], metavar="JOB=SEEDS",
                    help="a job's own seeds (default paper=0-1, flight=0-2)")  # fmt: skip
     p.add_argument("--methods", default=",".join(METHODS))
+    p.add_argument("--arm", action="append", default=[], metavar="NAME:KEY=VALUE;...",
+                   help="a variant of the first job (dotted keys, TOML values), e.g. "
+                        "'b8:ga.generations=12;wind.train_seeds=\"0-7\"'; the first --arm is the "
+                        "baseline the others are compared with")  # fmt: skip
     p.add_argument("--runs", default=DEFAULT_RUNS, help="the runs' folders (git-ignored)")
     p.add_argument("--out", default=DEFAULT_OUT, help="compare.json and compare.md")
     p.add_argument("--table-only", action="store_true",
@@ -362,6 +471,10 @@ def main(argv=None) -> int:
         if m not in METHODS:
             raise SystemExit(f"--methods: accepted {', '.join(METHODS)}, got {m!r}")
     jobs = [j.strip() for j in args.jobs.split(",")]
+    baseline = None
+    if args.arm:  # variants of the first job; the first variant is the baseline
+        jobs = [parse_arm(a, jobs[0]) for a in args.arm]
+        baseline = _job(jobs[0], methods[0], 0).name
     todo = plan(jobs, tuple(parse_seeds(args.seeds)), _seeds_for(args.seeds_for), methods)
     kept = kept_records(args.out) if args.keep else {}
     for job_name, method, seed in [] if args.table_only else todo:
@@ -371,11 +484,11 @@ def main(argv=None) -> int:
         print(f"compare: {job_name} {method} seed {seed}", file=sys.stderr, flush=True)
         one_run(job_name, method, seed, args.runs)
         print(f"compare: done in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-        write(args.out, collect(todo, args.runs, kept))
-    agg = write(args.out, collect(todo, args.runs, kept))
+        write(args.out, collect(todo, args.runs, kept), baseline)
+    agg = write(args.out, collect(todo, args.runs, kept), baseline)
     print(open(os.path.join(args.out, "compare.md")).read())
     for job, a in agg.items():
-        print(f"{job}: winner {a['winner'] or 'neither'}")
+        print(f"{job}: {_decision_text(a['decision'])}")
     return 0
 
 
