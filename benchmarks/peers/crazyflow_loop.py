@@ -2,7 +2,8 @@
 
 Optional: needs ``crazyflow`` (the ``peers`` extra). crazyflow sets ``SCIPY_ARRAY_API=1``
 and refuses to import once SciPy was imported without it, so a process that uses this
-module sets that variable before anything imports SciPy (``benchmarks.jax_peers`` does);
+module sets that variable before anything imports SciPy (``python -m benchmarks
+jax-peers`` does);
 otherwise importing this module raises ImportError.
 
 The loop, written as crazyflow's own API intends (one ``Sim`` with ``n_worlds`` worlds of
@@ -23,7 +24,7 @@ worlds across devices):
   time, given as the state setpoint; and the wind, a world-frame disturbance force
   -D (W + g) with crazyflow's drag matrix D, the mean wind W of the benchmark's flight
   and Gauss-Markov gusts g with jaxquad's intensities and correlation times (the
-  process of ``jaxquad._wind``, advanced one step per step, its normals drawn from the
+  process of docs/model.md §3, advanced one step per step, its normals drawn from the
   Sim's key).
 
 Not in it: jaxquad's guidance law, command filters, cost accumulators and divergence test
@@ -52,12 +53,12 @@ from crazyflow.sim.integration import Integrator  # noqa: E402
 from crazyflow.sim.pipeline import insert_fn_before  # noqa: E402
 from crazyflow.sim.sharding import placement, world_mesh  # noqa: E402
 
-from benchmarks.peers import _common as c  # noqa: E402
+from benchmarks import peers as c  # noqa: E402
+from benchmarks._util import SPEEDS, TURBULENCE  # noqa: E402
 
 __all__ = ["add_stages", "helix_command", "make_flight", "reference_position"]
 
-SPEEDS = (5.0, 1.0, 10.0, 0.0)  # the benchmark's mean winds (benchmarks._flights), along +Y
-TURBULENCE, LENGTHS = 0.2, (15.0, 15.0, 2.0)  # I_h (I_v = I_h / 2), L_h, L_h, L_v [m]
+LENGTHS = (15.0, 15.0, 2.0)  # gust length scales L_h, L_h, L_v [m] (I_v = I_h / 2)
 
 
 def reference_position(t):

@@ -1,128 +1,74 @@
-"""The NumPy peer: jaxquad's default closed loop (see :mod:`benchmarks.peers._common`) as
-one NumPy vector field, integrated by RK4 vectorised over the batch with a Python loop over
-the steps.
-
-:func:`vector_field` works on one state ``(20,)`` (the SciPy peer integrates it) and on a
-batch ``(20, B)``.
+"""The NumPy peer and the SciPy peer: the default loop (see :mod:`benchmarks.peers`) as one
+NumPy vector field, integrated by RK4 vectorised over the batch (a Python loop over the
+steps, the way a NumPy user writes it), or for one flight by ``scipy.integrate.solve_ivp``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from benchmarks.peers import _common as c
-
-__all__ = ["healthy", "numpy_evaluate", "vector_field", "wrap"]
+from benchmarks import peers as c
 
 _WF1, _WF2, _WF3 = 3.0 * c.OMEGA_F, 3.0 * c.OMEGA_F**2, c.OMEGA_F**3
 _U1_MIN, _U1_MAX = c.THRUST_MIN_G * c.MASS * c.GRAV, c.THRUST_MAX_G * c.MASS * c.GRAV
 
 
 def wrap(a):
-    """The model's wrap to [-pi, pi], atan2(sin a, cos a) (docs/model.md §5; the core
-    computes the same function as a - 2 pi round(a / 2 pi))."""
+    """a wrapped to [-pi, pi] (the core computes a - 2 pi round(a / 2 pi))."""
     return np.arctan2(np.sin(a), np.cos(a))
 
 
-def _velocity_command(ex, ey, q1, q2, vxr, vyr, gains, law):
-    """V_c (docs/model.md §5): law 1 = paper eq. 8, law 2 = paper eqs. 15-19 (Delta0 = 0)."""
-    lambda_v, alpha_v, mu_v = gains[:3]
-    chid, chidd = c.HELIX_W, 0.0
-    if law == 1:  # V_c = V_ref - (lambda_v I + S) eps
-        return vxr - (lambda_v * ex + chid * ey), vyr - (-chid * ex + lambda_v * ey)
-    # V_c = V_ref - M eps - A q, M = mu_v I + 2 S, A = alpha_v I + mu_v S + S^2 + S_dot
-    a11, a12 = alpha_v - chid**2, mu_v * chid + chidd
-    vcx = vxr - (mu_v * ex + 2.0 * chid * ey) - (a11 * q1 + a12 * q2)
-    vcy = vyr - (-2.0 * chid * ex + mu_v * ey) - (-a12 * q1 + a11 * q2)
-    return vcx, vcy
-
-
 def vector_field(t, state, wind, gains, law=1):
-    """The closed-loop vector field f(t, state) (docs/model.md §2a, §5-8).
-
-    Args:
-        t: time [s] (a float).
-        state: shape ``(20,)`` or ``(20, B)``, in the peers' state order.
-        wind: shape ``(3,)`` or ``(3, B)``, w(t) in the inertial frame [m/s].
-        gains: six numbers in ``GAIN_ORDER``.
-        law: 1 (paper eq. 8) or 2 (paper eqs. 15-19, Delta0 = 0).
-
-    Returns:
-        d state / dt with the shape of ``state``.
-    """
+    """d state / dt at time t for a state (20,) or (20, B) and a wind (3,) or (3, B)."""
     x, y, z, vr, zd, th, thd, psi, psid, q1, q2, s, sd, sdd, h, hd, hdd = state[:17]
-    wx, wy, wz = wind
-    lam, k_v, k_q = gains[3:]
+    lambda_v, alpha_v, mu_v, lam, k_v, k_q = gains
     (xr, yr, zr), (vxr, vyr, vzr) = c.helix(t)
     ex, ey, ez = x - xr, y - yr, z - zr
-    vcx, vcy = _velocity_command(ex, ey, q1, q2, vxr, vyr, gains, law)
+    chid = c.HELIX_W  # chi_ref_ddot = 0 on the helix
+    if law == 1:  # V_c = V_ref - (lambda_v I + S) eps
+        vcx, vcy = vxr - (lambda_v * ex + chid * ey), vyr - (-chid * ex + lambda_v * ey)
+    else:  # V_c = V_ref - M eps - A q, M = mu_v I + 2 S, A = alpha_v I + mu_v S + S^2
+        a11, a12 = alpha_v - chid**2, mu_v * chid
+        vcx = vxr - (mu_v * ex + 2.0 * chid * ey) - (a11 * q1 + a12 * q2)
+        vcy = vyr - (-2.0 * chid * ex + mu_v * ey) - (-a12 * q1 + a11 * q2)
     n2 = vcx * vcx + vcy * vcy
-    sigma = n2 / (n2 + c.V_MIN**2)
-    h_in = h + sigma * wrap(np.arctan2(vcy, vcx) - h)  # heading held below v_min
-    # command filters (docs/model.md §6): omega_f^3 / (s + omega_f)^3
-    sddd = _WF3 * (np.sqrt(n2) - s) - _WF2 * sd - _WF1 * sdd
+    h_in = h + n2 / (n2 + c.V_MIN**2) * wrap(np.arctan2(vcy, vcx) - h)  # gated heading
+    sddd = _WF3 * (np.sqrt(n2) - s) - _WF2 * sd - _WF1 * sdd  # filters omega_f^3/(s+omega_f)^3
     hddd = _WF3 * (h_in - h) - _WF2 * hd - _WF1 * hdd
-    # flight control (docs/model.md §7): altitude by feedback linearisation (z_ref_ddot = 0)
     u1 = c.MASS * (c.GRAV - c.KD_Z * (zd - vzr) - c.KP_Z * ez) / np.maximum(np.cos(th), c.COS_FLOOR)
     u1 = np.clip(u1, _U1_MIN, _U1_MAX)
     rho = c.MASS / u1
-    # pitch: I&I in the derived form; x1 = V_r - V_d, x2, x3 = theta, its rate
-    u3 = c.IY * (
-        -lam * rho * k_v * (vr - s)
-        - (k_v + lam * k_q) * th
-        - (k_q + lam) * thd
-        + rho * (k_v + lam * k_q) * sd
-        + rho * (lam + k_q) * sdd
-        + rho * sddd
-    )
-    u4 = c.IZ * (hdd - c.KD_PSI * (psid - hd) - c.KP_PSI * wrap(psi - h))  # yaw tracks chi_d = h
-    # nonholonomic plant with drag (paper eqs. 22-26), along-heading wind
+    u3 = c.IY * (-lam * rho * k_v * (vr - s) - (k_v + lam * k_q) * th - (k_q + lam) * thd
+                 + rho * (k_v + lam * k_q) * sd + rho * (lam + k_q) * sdd + rho * sddd)  # fmt: skip
+    u4 = c.IZ * (hdd - c.KD_PSI * (psid - hd) - c.KP_PSI * wrap(psi - h))
     cp, sp = np.cos(psi), np.sin(psi)
-    vr_dot = u1 * np.sin(th) / c.MASS - c.DRAG_X * (vr - (wx * cp + wy * sp))
-    zdd = -c.GRAV + u1 * np.cos(th) / c.MASS - c.DRAG_Z * (zd - wz)
-    # cost integrands (paper eq. 42 and its planar and heading companions)
-    e_planar = ex * ex + ey * ey
-    e_head = wrap(psi - c.HELIX_W * t)
-    return np.stack(
-        [
-            vr * cp, vr * sp, zd, vr_dot, zdd, thd, u3 / c.IY, psid, u4 / c.IZ,
-            ex, ey,  # q_dot = eps (used by law 2 only)
-            sd, sdd, sddd, hd, hdd, hddd,
-            e_planar + ez * ez, e_planar, e_head * e_head,
-        ]
-    )  # fmt: skip
+    vr_dot = u1 * np.sin(th) / c.MASS - c.DRAG_X * (vr - (wind[0] * cp + wind[1] * sp))
+    zdd = -c.GRAV + u1 * np.cos(th) / c.MASS - c.DRAG_Z * (zd - wind[2])
+    planar, e_head = ex * ex + ey * ey, wrap(psi - c.HELIX_W * t)
+    return np.stack([vr * cp, vr * sp, zd, vr_dot, zdd, thd, u3 / c.IY, psid, u4 / c.IZ,
+                     ex, ey, sd, sdd, sddd, hd, hdd, hddd, planar + ez * ez, planar,
+                     e_head * e_head])  # fmt: skip
 
 
 def healthy(state, t):
-    """The divergence test of docs/model.md §8 on a (20, ...) state at time t."""
+    """The divergence test on a (20, ...) state at time t."""
     (xr, yr, zr), _ = c.helix(t)
     err2 = (state[0] - xr) ** 2 + (state[1] - yr) ** 2 + (state[2] - zr) ** 2
     finite = np.all(np.isfinite(state), axis=0)
     return finite & (err2 <= c.MAX_POS_ERR**2) & (np.abs(state[5]) <= c.MAX_THETA)
 
 
-def numpy_evaluate(gains, wind_grid, *, law=1, dt=0.005, duration=30.0) -> dict:
-    """RK4 rollout of a batch of flights, vectorised over the batch with NumPy.
-
-    Args:
-        gains: ``(6,)`` in ``GAIN_ORDER`` (a ``jaxquad.Gains`` also works).
-        wind_grid: ``(B, N + 1, 3)`` wind at t_k = k dt, N = duration / dt
-            (a single ``(N + 1, 3)`` grid is taken as B = 1).
-        law: 1 or 2. dt, duration: step and horizon [s].
-
-    Returns:
-        ``{"ise", "ise_planar", "ise_heading"}`` each ``(B,)`` float64 and
-        ``"diverged"`` ``(B,)`` bool.
-    """
-    gains, wind, n = c.check_args(gains, wind_grid, law, dt, duration)
-    wind = np.ascontiguousarray(np.transpose(wind, (1, 2, 0)))  # (N + 1, 3, B)
-    state = c.initial_state(wind.shape[2])
-    alive = np.ones(wind.shape[2], dtype=bool)
-    half = 0.5 * dt
+def evaluate(gains, wind_grid, *, law=1, dt=0.005, duration=30.0) -> dict:
+    """RK4 rollout of a batch; ``wind_grid``: (B, N + 1, 3) wind at t_k = k dt."""
+    gains, n = c.check_args(gains, law, dt, duration)
+    wind = np.ascontiguousarray(np.transpose(np.asarray(wind_grid, np.float64), (1, 2, 0)))
+    if wind.shape[:2] != (n + 1, 3):
+        raise ValueError(f"wind_grid: expected (B, {n + 1}, 3), got {np.shape(wind_grid)}")
+    state = np.repeat(c.initial_state()[:, None], wind.shape[2], axis=1)
+    alive, half = np.ones(wind.shape[2], dtype=bool), 0.5 * dt
     with np.errstate(all="ignore"):
         for k in range(n):
-            t = k * dt
-            w0, w1 = wind[k], wind[k + 1]
+            t, w0, w1 = k * dt, wind[k], wind[k + 1]
             wm = 0.5 * (w0 + w1)
             k1 = vector_field(t, state, w0, gains, law)
             k2 = vector_field(t + half, state + half * k1, wm, gains, law)
@@ -132,3 +78,25 @@ def numpy_evaluate(gains, wind_grid, *, law=1, dt=0.005, duration=30.0) -> dict:
             alive &= healthy(new, (k + 1) * dt)
             state = np.where(alive, new, state)
     return c.results(state[17:20], ~alive, duration)
+
+
+def solve_ivp_ise(gains, wind_grid_1, *, law=1, dt=0.005, duration=30.0, method="RK45",
+                  rtol=1e-6, atol=1e-9) -> float:  # fmt: skip
+    """ISE of one flight by ``solve_ivp`` on :func:`vector_field`, the wind ``np.interp`` of
+    its (N + 1, 3) grid; the penalty if it diverges at a grid time or the solver fails."""
+    from scipy.integrate import solve_ivp
+
+    gains, n = c.check_args(gains, law, dt, duration)
+    wind = np.asarray(wind_grid_1, dtype=np.float64).reshape(n + 1, 3)
+    t_grid = np.arange(n + 1) * dt
+
+    def rhs(t, state):
+        w = np.array([np.interp(t, t_grid, wind[:, i]) for i in range(3)])
+        return vector_field(t, state, w, gains, law)
+
+    with np.errstate(all="ignore"):
+        sol = solve_ivp(rhs, (0.0, t_grid[-1]), c.initial_state(), method=method, rtol=rtol,
+                        atol=atol, t_eval=t_grid)  # fmt: skip
+        if not sol.success or sol.y.shape[1] != n + 1 or not np.all(healthy(sol.y, t_grid)):
+            return c.PENALTY
+    return float(sol.y[17, -1] / duration)
