@@ -1,9 +1,14 @@
-"""The benchmarks' peers: each flies jaxquad's flights, the ISE within a stated tolerance,
-so the timings compare the same work. The JAX peers' tests run only where diffrax is
-installed (.venv-peers)."""
+"""The benchmarks (``python -m benchmarks``): (a) each peer flies jaxquad's flights, the ISE
+within a stated tolerance, so the timings compare the same work; (b) the entry point's
+arguments, and each subcommand's smallest run. Timings are never asserted. The JAX peers'
+tests run only where diffrax / crazyflow are installed (.venv-peers)."""
 
 import importlib.util
 import inspect
+import json
+import subprocess
+import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -11,8 +16,10 @@ import pytest
 
 import jaxquad as jq
 from benchmarks import _util, peers
+from benchmarks.__main__ import main
 from benchmarks.peers import numba_loop, numpy_loop
 
+ROOT = Path(__file__).resolve().parents[1]
 T = 0.5  # short flights: every compile of a scan costs seconds
 needs = {name: pytest.mark.skipif(importlib.util.find_spec(name) is None,
                                   reason=f"{name} not installed (the peers extra)")
@@ -120,3 +127,160 @@ def test_diffrax_batch_matches_evaluate_and_tsit5_is_close():
     assert np.all(np.asarray(steps) == cfg.n_steps)
     ise5, _ = diffrax_loop.make_evaluate(cfg, "tsit5", 1e-8, 1e-11)(g, winds)
     np.testing.assert_allclose(np.asarray(ise5), ref, rtol=1e-6)
+
+
+@pytest.mark.slow
+@needs["crazyflow"]
+def test_crazyflow_peer_tracks_the_helix(tmp_path):
+    """crazyflow's cascade (its own process: SCIPY_ARRAY_API before SciPy) ends within 0.5 m
+    of p_ref(T) after 4 s in the benchmark's winds (calm air: about 0.09 m)."""
+    out = tmp_path / "jp.json"
+    cmd = [
+        sys.executable,
+        "-m",
+        "benchmarks",
+        "jax-peers",
+        "--peers",
+        "crazyflow",
+        "--batch",
+        "8",
+        "--duration",
+        "4",
+        "--rounds",
+        "1",
+        "--best-of",
+        "1",
+        "--no-hlo",
+        "--out",
+        str(out),
+    ]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=900)  # fmt: skip
+    check = json.loads(out.read_text())["checks"]["crazyflow"]
+    assert check["distance_to_p_ref_T_max_m"] < 0.5
+
+
+# ------------------------------------------------------------ (b) the entry point's arguments
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [[], ["bench"], ["throughput", "--batch", "0"], ["throughput", "--duration", "0.007"],
+     ["throughput", "--peers", "matlab"], ["throughput", "--dtypes", "float16"],
+     ["throughput", "--loops", "nope"], ["throughput", "--rounds", "x"],
+     ["jax-peers", "--batch", "3", "--devices", "2"], ["jax-peers", "--dtype", "float16"],
+     ["profile", "--scenario", "moon"], ["profile", "--law", "3"], ["profile", "--job", "x"],
+     ["profile", "--steps", "0"], ["digest", "--save", "x.txt"], ["digest", "--compare", "no.npz"],
+     ["digest", "--rtol", "1e-6"], ["gpu", "--batches", "1,0"], ["gpu", "--wheels", "/nope"],
+     ["throughput", "--no-such-flag"]],
+)  # fmt: skip
+def test_bad_arguments_are_one_line_and_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "error:" in err, err
+
+
+@pytest.mark.parametrize("sub", ["throughput", "jax-peers", "profile", "digest", "gpu"])
+def test_help_of_each_subcommand(sub, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([sub, "--help"])
+    assert e.value.code == 0 and f"python -m benchmarks {sub}" in capsys.readouterr().out
+
+
+def test_entry_point_runs_from_a_checkout():
+    proc = subprocess.run([sys.executable, "-m", "benchmarks", "--help"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert proc.returncode == 0 and all(s in proc.stdout for s in ("throughput", "digest", "gpu"))
+
+
+# batch 10 of 0.5 s flights: the shapes _core compiled (jit reuses its float64 loop)
+TINY = ["--batch", "10", "--duration", str(T), "--rounds", "2", "--best-of", "1", "--devices", "1"]
+
+
+def test_throughput_smallest_run(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    argv = ["throughput", *TINY, "--loops", "default", "--dtypes", "float64", "--peers",
+            "numba,numpy", "--grad", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "jaxquad default / numba float64" in text and "default float64 grad" in text
+    data = json.loads(out.read_text())
+    assert data["command"] == ["python -m benchmarks", *argv] and data["machine"]["cores"] >= 1
+    assert {(r["impl"], r["dtype"]) for r in data["rows"]} == {
+        ("jaxquad default", "float64"), ("numba", "float64"), ("numpy", "float64")}  # fmt: skip
+    assert all(len(r["per_round"]) == 2 and r["diverged"] == 0 for r in data["rows"])
+    assert max(data["agreement"].values()) < 1e-12  # the same flights, to rounding
+    (q,) = [q for q in data["ratios"] if q["of"] == "jaxquad default / numba"]
+    assert q["median"] == pytest.approx(np.median(q["per_round"]))
+    (g,) = data["grad"]
+    assert g["grad_over_forward"] > 0 and g["xla_temp_bytes"] >= 0
+
+
+def test_digest_saves_and_compares(tmp_path, capsys):
+    npz = tmp_path / "a.npz"
+    small = ["digest", "--batch", "10", "--duration", str(T), "--cases", "paper-law1",
+             "--dtypes", "float64"]  # fmt: skip
+    assert main([*small, "--save", str(npz)]) == 0
+    assert "float64.paper-law1               ISE sha256" in capsys.readouterr().out
+    assert main([*small, "--compare", str(npz), "--rtol", "1e-12"]) == 0
+    assert "paper-law1               bitwise equal" in capsys.readouterr().out
+    with np.load(npz) as f:
+        arrays = {k: f[k] for k in f.files}
+    arrays["float64.paper-law1"] = arrays["float64.paper-law1"] * (1 + 1e-6)
+    np.savez(npz, **arrays)
+    assert main([*small, "--compare", str(npz), "--rtol", "1e-9"]) == 1
+    out = capsys.readouterr().out
+    assert "max relative difference 1.000e-06 (10 of 10 values differ)" in out and "OVER" in out
+    assert main([*small[:2], "3", *small[3:], "--compare", str(npz)]) == 2  # another batch
+
+
+def test_profile_smallest_run():
+    """Its own process: the profiler's trace flag must be set before JAX starts."""
+    cmd = [sys.executable, "-m", "benchmarks", "profile", "--batch", "4", "--steps", "128",
+           "--top", "3"]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "kernels per step" in proc.stdout and "(once per step: the scan body)" in proc.stdout
+    assert "us per step in kernels" in proc.stdout
+
+
+@pytest.mark.slow
+def test_profile_of_the_flight_jobs_objective():
+    cmd = [sys.executable, "-m", "benchmarks", "profile", "--job", "flight", "--steps", "32",
+           "--no-trace", "--grad"]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "population objective" in proc.stdout and "value_and_grad(single)" in proc.stdout
+
+
+def test_jax_peers_says_when_no_peer_is_installed(monkeypatch, capsys):
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
+    assert main(["jax-peers", *TINY]) == 1
+    assert "no JAX peer installed here, nothing timed" in capsys.readouterr().err
+
+
+@needs["diffrax"]
+def test_jax_peers_smallest_run(tmp_path, capsys):
+    out = tmp_path / "jp.json"
+    assert main(["jax-peers", *TINY, "--peers", "diffrax", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert [r["impl"] for r in data["rows"]] == [
+        "jaxquad default", "jaxquad flight-rigid-body", "diffrax rk4"]  # fmt: skip
+    assert data["checks"]["diffrax rk4"]["ise_rel_max"] < 1e-4  # float32, two integrators
+    assert "jaxquad default / diffrax rk4" in capsys.readouterr().out
+
+
+def test_gpu_says_when_there_is_no_gpu(capsys):
+    if jax.default_backend() == "gpu":
+        pytest.skip("a GPU is here")
+    assert main(["gpu", "--batches", "4"]) == 1
+    assert capsys.readouterr().err.startswith("gpu: JAX sees no GPU")
+
+
+def test_gpu_smallest_run_on_the_cpu(tmp_path, capsys):
+    argv = ["gpu", "--allow-cpu", "--batches", "10", "--duration", str(T), "--rounds", "1",
+            "--best-of", "1", "--loops", "default", "--dtypes", "float64", "--no-grad",
+            "--out-dir", str(tmp_path)]  # fmt: skip
+    assert main(argv) == 0
+    assert "jaxquad default" in capsys.readouterr().out
+    assert json.loads((tmp_path / "gpu-B10.json").read_text())["rows"][0]["batch"] == 10
