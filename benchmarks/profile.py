@@ -6,13 +6,13 @@ laws, its two training paths, its 45 ms training delay, randomised plants; its p
 version on a GA population, and ``jax.value_and_grad`` of its one-genome version): the
 kernels launched per step (every loop body counted times its trip count; for the job,
 summed over its rollouts), and for each loop what one iteration launches, by kind (a
-fusion is named by the instruction at its root). The loop that runs once per step (its
-trip count times its parents' is ``--steps``, up to a whole block) is the scan body, one
-RK4 step. XLA:CPU runs each fusion and each unfused instruction as a kernel of its own,
-one after another. Then, from JAX's profiler (XLA:CPU's trace events,
-``--xla_cpu_enable_xprof_traceme``, set before JAX starts), the time per step of each
-kernel kind: the events add their own overhead, so these times rank kernels, they do not
-measure throughput (``throughput`` does).
+fusion is named by the instruction at its root), marked where it runs once per step (its
+trip count times its parents' is ``--steps``, up to a whole block): the forward scan's body
+is one RK4 step; a gradient adds the backward pass's. XLA:CPU runs each fusion and each
+unfused instruction as a kernel of its own, one after another. Then, from JAX's profiler
+(XLA:CPU's trace events, ``--xla_cpu_enable_xprof_traceme``, set before JAX starts), the
+time per step of each kernel kind: the events add their own overhead, so these times rank
+kernels, they do not measure throughput (``throughput`` does).
 """
 
 from __future__ import annotations
@@ -221,7 +221,7 @@ def run(args) -> int:
             if sum(h.values()) >= 20  # the gust draw's small loops aside
         )
         for (trip, runs, n, kinds), times in same.items():
-            step = " (once per step: the scan body)" if trip and 0 <= runs - n_steps < trip else ""
+            step = " (once per step)" if trip and 0 <= runs - n_steps < trip else ""
             where = f", {times} such loops" if times > 1 else ""
             print(f"  loop x{trip or '?'} (runs {runs} times per call{where}): {n} kernels per "
                   f"iteration{step}\n    {kinds}")  # fmt: skip

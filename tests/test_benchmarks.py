@@ -240,7 +240,7 @@ def test_profile_smallest_run():
            "--top", "3"]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "kernels per step" in proc.stdout and "(once per step: the scan body)" in proc.stdout
+    assert "kernels per step" in proc.stdout and "(once per step)" in proc.stdout
     assert "us per step in kernels" in proc.stdout
 
 
