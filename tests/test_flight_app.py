@@ -50,7 +50,7 @@ def _job(tmp_path, text, name="job.toml"):
         (
             "[objective]\nspeed = 1.0\n",
             r"^objective\.speed: unknown key; accepted: effort, pitch_limit, pitch_weight, "
-            r"roll_limit, roll_weight$",
+            r"roll_limit, roll_weight, saturation$",
         ),
         (
             "[randomize]\ngravity = [0.9, 1.1]\n",
@@ -113,8 +113,8 @@ def test_flight_job_parses_scenario_objective_and_ranges(tmp_path):
     s = tuning.objective_settings(job)
     assert s["scenario"] == "flight"
     assert s["objective"] == {
-        "effort": 0.5, "pitch_limit": 0.4, "pitch_weight": 7.0, "roll_limit": 0.6,
-        "roll_weight": 0.0,
+        "effort": 0.5, "saturation": 0.0, "pitch_limit": 0.4, "pitch_weight": 7.0,
+        "roll_limit": 0.6, "roll_weight": 0.0,
     }  # fmt: skip
     assert s["randomize"]["mass_scale"] == [0.9, 1.1] and s["randomize"]["seed"] == 3
     assert len(s["randomize"]["train_mass_scale"]) == 4
@@ -134,7 +134,7 @@ def test_repository_flight_job():
     assert not set(job.train_seeds) & set(job.heldout_seeds)
     assert job.mass_scale_range == (0.8, 1.2) and job.drag_scale_range == (0.6, 1.6)
     assert 0 < job.pitch_limit < 0.6 and job.pitch_weight > 0 and 0 < job.effort_weight < 1
-    assert job.ga.pop_size == 64 and job.generations >= 20 and job.refine_steps >= 5
+    assert job.ga.pop_size == 64 and job.generations >= 20 and job.refine_steps == 0
     # the rigid body with the side-slip loop, two training paths, two held out
     assert job.config.plant == "rigid-body" and job.config.lateral == "air"
     assert job.paths == ("helix", "figure8") and {"line", "block"} <= set(job.heldout_paths)

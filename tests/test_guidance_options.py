@@ -112,7 +112,7 @@ def test_bad_option_values_name_their_fields(kwargs, match):
 @pytest.mark.parametrize(
     "args, needle",
     [
-        (["--law2-integral", "exact", "--law2-a-form", "paper"], "unrecognized"),
+        (["--law2-integral", "exact", "--law2-a-form", "paper"], "config.law2_integral"),
         (["--law2-integral", "closed"], "--law2-integral"),
         (["--ii-drag", "nominal", "--ii-form", "paper"], "config.ii_drag"),
         (["--law1-fade", "-1"], "config.law1_fade"),

@@ -130,3 +130,29 @@ def test_long_files_are_flagged():
     ]
     if long:
         warnings.warn(f"files past {SOFT_FILE_LINES} lines: {long}", stacklevel=1)
+
+
+def test_model_options_are_declared_once():
+    """OPTIONS is what Config accepts (its defaults the first values), what the command's
+    flags offer, and what docs/model.md §1's table lists."""
+    import dataclasses
+
+    import pytest
+
+    import jaxquad as jq
+    from jaxquad._config import OPTIONS
+    from jaxquad.cli import build_parser
+
+    defaults = {f.name: f.default for f in dataclasses.fields(jq.Config)}
+    assert all(defaults[name] == option.values[0] for name, option in OPTIONS.items())
+    for name in OPTIONS:
+        with pytest.raises(ValueError, match=f"config.{name}: unknown value 'nope'"):
+            jq.Config(**{name: "nope"})
+    simulate = build_parser()._subparsers._group_actions[0].choices["simulate"]
+    flags = {a.dest: a for a in simulate._actions}
+    for name, option in OPTIONS.items():
+        assert tuple(flags[name].choices) == option.values and flags[name].help == option.help
+    doc = (ROOT / "docs" / "model.md").read_text()
+    for name, option in OPTIONS.items():
+        values = ", ".join(f'`"{v}"`' for v in option.values)
+        assert f"| `{name}` | {values} | {option.help} |" in doc, name

@@ -12,7 +12,7 @@ import pytest
 
 import jaxquad as jq
 from jaxquad import _actuators as act
-from jaxquad._closed_loop import _commands, control_demand, split
+from jaxquad._closed_loop import _commands, build, control_demand, split
 from jaxquad._config import FLIGHT_PRESET
 from jaxquad._control import bank_command, ii_pitch_torque
 from jaxquad._dynamics import (
@@ -158,7 +158,7 @@ def test_roll_and_pitch_laws_against_the_definitions(lateral, rate):
         # u1 cos(phi) (the law reads phi only through rho and the coupling term)
         kin = kinematics(b.vehicle, wj, cfg)
         assert float(kin.speed) == pytest.approx(speed, rel=1e-12)
-        jerk = _commands(b, kin, ref0, PAPER, delta0, cfg).jerk
+        jerk = _commands(b, kin, ref0, PAPER, delta0, build(cfg), cfg).jerk
         u3 = ii_pitch_torque(
             kin.speed, kin.att, kin.rates, u[0] * math.cos(vehicle[6]), b.speed, jerk, PAPER,
             nominal, "derived",

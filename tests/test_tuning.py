@@ -467,7 +467,8 @@ def test_tune_prints_report_writes_timings_apart_and_reruns_identically(tmp_path
     history = (out / "history.csv").read_text().splitlines()
     refine = (out / "refine.csv").read_text().splitlines()
     assert history[0] == "generation,best,median,worst_finite,frac_diverged,best_so_far"
-    assert refine[0] == "step,objective,grad_norm,tries,accepted" and len(history) == 3 and len(refine) == 3
+    assert refine[0] == "step,objective,grad_norm,tries,accepted"
+    assert len(history) == 3 and len(refine) == 3
     summary = json.loads((out / "summary.json").read_text())
     assert not [k for k in summary if "second" in k] and summary["penalty"] == 1e4
     assert summary["objective_paper_note"] is None and summary["objective_paper_diverged"] == 0

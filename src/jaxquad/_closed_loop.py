@@ -1,14 +1,18 @@
 """The closed loop as ONE pure vector field (docs/model.md §1). Unbatched.
 
 State x (flat): vehicle (9 nonholonomic / 12 rigid-body) | rotor thrusts (4, with
-``actuators="rotors"``) | q (2, law-2 integral of eps) | zeta (1, altitude integral, with
-``altitude_ki > 0``) | speed filter (3) | heading filter (3) | cost accumulators (3).
-Blocks that an option does not use are absent, so the default layout is the paper's loop.
+``actuators="rotors"``) | q (2, the guidance law's state: law 2's integral, law 1's
+fading start) | zeta (1, altitude integral, with ``altitude_ki > 0``) | speed filter (3) |
+heading filter (3) | cost accumulators (3). Blocks that an option does not use are absent,
+so the default layout is the paper's loop.
 
+:func:`build` resolves a Config's options once into a :class:`Loop` (the plant's and the
+guidance law's functions, the roll channel, the speed law, and flags for the rest), as a
+simulator builds its step; the functions below read the Loop and test no option.
 :func:`field` is the loop at one instant given the reference sample and wind there;
 :func:`vector_field` is f(t, x) with the reference and wind evaluated at t, for
-linearisation and reference ODE solvers. The RK4 rollout calls :func:`field` with the
-reference and wind precomputed on its grid; both are the same function.
+linearisation and reference ODE solvers. The RK4 rollout calls :func:`block_field` with
+the reference and wind precomputed on its grid; both are the same function.
 
 ``nominal`` is the vehicle the controller knows (the Config's constants) and ``plant``
 the one flown (docs/model.md §15). With sampled control (docs/model.md §14) the
@@ -19,6 +23,8 @@ commands T_c (rotors).
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -34,24 +40,58 @@ from jaxquad._control import (
     yaw_torque,
 )
 from jaxquad._cost import cost_integrands
-from jaxquad._dynamics import (
-    air_velocity_xy,
-    kinematics,
-    loop_velocity,
-    start_vehicle,
-    vehicle_derivative,
-    vehicle_size,
-)
+from jaxquad._dynamics import Plant, air_velocity_xy, plant_model, start_vehicle
 from jaxquad._filters import filter3, filter3_rest
-from jaxquad._guidance import (
-    commanded_velocity,
-    guidance_rate,
-    law1_q0,
-    law2_delta0,
-    speed_and_heading_input,
-)
+from jaxquad._guidance import Law, guidance_law, speed_and_heading_input
 from jaxquad._paths import path_function, reference
 from jaxquad._wind import wind_at
+
+
+class Loop(NamedTuple):
+    """One Config's closed loop with every option resolved (:func:`build`).
+
+    plant, law: the plant's and the guidance law's functions; rolls: the plant has a roll
+    channel; banks: the side-slip loop commands it (else roll is held at zero); measured:
+    the bank's turn rate is psi_dot (else the heading command's rate); speed_law: the I&I
+    pitch law with its form and drag model bound; rotors, sampled, integral, trimmed: four
+    rotors, sampled control, the altitude integral, the trimmed start; sizes: the state's
+    block sizes.
+    """
+
+    plant: Plant
+    law: Law
+    rolls: bool
+    banks: bool
+    measured: bool
+    speed_law: Callable
+    rotors: bool
+    sampled: bool
+    integral: bool
+    trimmed: bool
+    sizes: tuple
+
+
+@functools.cache
+def build(config) -> Loop:
+    """The :class:`Loop` of a Config: where each option is resolved, once per Config."""
+    plant = plant_model(config)
+    rotors, integral = config.actuators == "rotors", config.altitude_ki > 0
+    speed_law = functools.partial(
+        ii_pitch_torque, form=config.ii_form, drag=config.ii_drag == "nominal"
+    )
+    return Loop(
+        plant=plant,
+        law=guidance_law(config),
+        rolls=plant.rolls,
+        banks=config.lateral != "none",
+        measured=config.lateral_rate == "measured",
+        speed_law=speed_law,
+        rotors=rotors,
+        sampled=config.control == "sampled",
+        integral=integral,
+        trimmed=config.start == "trim",
+        sizes=(plant.size, 4 if rotors else 0, 2, 1 if integral else 0, 3, 3, 3),
+    )
 
 
 class Blocks(NamedTuple):
@@ -67,19 +107,13 @@ class Blocks(NamedTuple):
     cost: jax.Array
 
 
-def _sizes(config) -> tuple[int, ...]:
-    rotors = 4 if config.actuators == "rotors" else 0
-    zeta = 1 if config.altitude_ki > 0 else 0
-    return (vehicle_size(config), rotors, 2, zeta, 3, 3, 3)
-
-
 def state_size(config) -> int:
-    return sum(_sizes(config))
+    return sum(build(config).sizes)
 
 
 def split(x, config) -> Blocks:
     """The flat state (or derivative) cut into its blocks; absent blocks are empty."""
-    return Blocks(*_vector.split(x, _sizes(config)))
+    return Blocks(*_vector.split(x, build(config).sizes))
 
 
 def join(blocks) -> jax.Array:
@@ -108,45 +142,34 @@ class _Commands(NamedTuple):
     heading_dot: jax.Array
 
 
-def _commands(b, kin, ref, gains, delta0, config) -> _Commands:
+def _commands(b, kin, ref, gains, delta0, loop, config) -> _Commands:
     eps = kin.p[:2] - ref.p[:2]
-    v_c = commanded_velocity(eps, b.q, ref, gains, delta0, config)
+    v_c = loop.law.velocity(eps, b.q, ref, gains, delta0)
     speed_in, heading_in = speed_and_heading_input(v_c, b.heading[0], config.v_min)
     speed_dot, jerk = filter3(b.speed, speed_in, config.filter_bandwidth)
     heading_dot, _ = filter3(b.heading, heading_in, config.filter_bandwidth)
     return _Commands(eps, v_c, speed_in, speed_dot, jerk, heading_dot)
 
 
-def _roll(b, kin, w, nominal, config):
+def _roll(b, kin, w, nominal, loop, config):
     """u2: roll held at zero, or tracking the side-slip loop's bank (docs/model.md §7)."""
-    if config.lateral == "none":
+    if not loop.banks:
         return roll_torque(kin.att, kin.rates, nominal, config)
-    u = loop_velocity(kin, w, config)
+    u = loop.plant.loop_velocity(kin, w)
     air = air_velocity_xy(kin.vel, w)
-    r = kin.rates[2] if config.lateral_rate == "measured" else b.heading[1]
+    r = kin.rates[2] if loop.measured else b.heading[1]
     phi_c = bank_command(kin.speed, u, air, kin.trig, r, nominal, config)
     return roll_torque(kin.att, kin.rates, nominal, config, phi_c)
 
 
-def _demand(b, kin, ref, w, jerk, gains, nominal, config):
+def _demand(b, kin, ref, w, jerk, gains, nominal, loop, config):
     """The controller's u_c = (u1, u2, u3, u4) (docs/model.md §7, §16)."""
-    zeta = b.zeta[0] if config.altitude_ki > 0 else None
+    zeta = b.zeta[0] if loop.integral else None
     u1 = altitude_thrust(kin.p[2], kin.vel[2], ref, kin.trig[1], nominal, config, zeta)
-    u2 = _roll(b, kin, w, nominal, config) if config.plant == "rigid-body" else 0 * u1
+    u2 = _roll(b, kin, w, nominal, loop, config) if loop.rolls else 0 * u1
     # the forward force is u1 sin(theta) cos(phi): rho = m / (u1 cos phi) with the loop
-    u1_fwd = u1 if config.lateral == "none" else u1 * kin.trig[1][0]
-    u3 = ii_pitch_torque(
-        kin.speed,
-        kin.att,
-        kin.rates,
-        u1_fwd,
-        b.speed,
-        jerk,
-        gains,
-        nominal,
-        config.ii_form,
-        config.ii_drag == "nominal",
-    )
+    u1_fwd = u1 * kin.trig[1][0] if loop.banks else u1
+    u3 = loop.speed_law(kin.speed, kin.att, kin.rates, u1_fwd, b.speed, jerk, gains, nominal)
     u4 = yaw_torque(kin.att, kin.rates, b.heading, nominal, config)
     return jnp.stack([u1, u2, u3, u4])
 
@@ -154,15 +177,16 @@ def _demand(b, kin, ref, w, jerk, gains, nominal, config):
 def control_demand(b, ref, w, gains, nominal, delta0, config, once=None):
     """u_c (4,) at the state's :class:`Blocks` ``b``: what a sampled controller computes at
     a step's start (``once``: see :func:`block_field`)."""
-    kin = kinematics(b.vehicle, w, config, once)
-    cmd = _commands(b, kin, ref, gains, delta0, config)
-    return _demand(b, kin, ref, w, cmd.jerk, gains, nominal, config)
+    loop = build(config)
+    kin = loop.plant.kinematics(b.vehicle, w, once)
+    cmd = _commands(b, kin, ref, gains, delta0, loop, config)
+    return _demand(b, kin, ref, w, cmd.jerk, gains, nominal, loop, config)
 
 
 def actuator_input(u, config):
     """What the actuators receive from a demand u: u itself (ideal) or the rotor
     commands T_c (rotors, docs/model.md §13)."""
-    return rotor_commands(u, config) if config.actuators == "rotors" else u
+    return rotor_commands(u, config) if build(config).rotors else u
 
 
 def field(x, ref, w, gains, nominal, plant, delta0, config, hold=None):
@@ -184,24 +208,25 @@ def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None, onc
     ``once``: a run-time one (:func:`jaxquad._vector.computed_once`): the values that many
     kernels read (the attitude's trig, the rigid body's body-frame drag) are then computed
     once per state; the results are the same bit for bit (docs/model.md §10)."""
-    kin = kinematics(b.vehicle, w, config, once)
-    cmd = _commands(b, kin, ref, gains, delta0, config)
-    if config.control == "sampled":
+    loop = build(config)
+    kin = loop.plant.kinematics(b.vehicle, w, once)
+    cmd = _commands(b, kin, ref, gains, delta0, loop, config)
+    if loop.sampled:
         if hold is None:
             raise ValueError("field: control='sampled' needs the held actuator input 'hold'")
         demand, act = jnp.zeros(4, b.vehicle.dtype), hold
     else:
-        demand = _demand(b, kin, ref, w, cmd.jerk, gains, nominal, config)
+        demand = _demand(b, kin, ref, w, cmd.jerk, gains, nominal, loop, config)
         act = actuator_input(demand, config)
-    if config.actuators == "rotors":
+    if loop.rotors:
         u, rotor_dot = mix(b.rotors, config), motor_lag(b.rotors, act, config)
     else:
         u, rotor_dot = act, b.rotors
-    zeta_dot = (kin.p[2:3] - ref.p[2:3]) if config.altitude_ki > 0 else b.zeta
+    zeta_dot = (kin.p[2:3] - ref.p[2:3]) if loop.integral else b.zeta
     db = Blocks(
-        vehicle_derivative(b.vehicle, u, w, plant, config, kin.trig, once),
+        loop.plant.derivative(b.vehicle, u, w, plant, kin.trig, once),
         rotor_dot,
-        guidance_rate(cmd.eps, b.q, ref, gains, config),
+        loop.law.rate(cmd.eps, b.q, ref, gains),
         zeta_dot,
         cmd.speed_dot,
         cmd.heading_dot,
@@ -220,23 +245,18 @@ def initial_state(ref0, w0, gains, config, dtype, phys=None):
 
 def start_state(ref0, w0, gains, config, dtype, plant):
     """:func:`initial_state` for the final plant constants ``plant`` (scales applied)."""
+    loop = build(config)
     p0 = ref0.p + jnp.asarray(config.initial_offset, dtype)
     vehicle, u1_0 = start_vehicle(p0, ref0, w0, plant, config)
-    kin = kinematics(vehicle, w0, config)
+    kin = loop.plant.kinematics(vehicle, w0)
     psi0 = kin.att[2]
     eps0 = kin.p[:2] - ref0.p[:2]
-    zeros2 = jnp.zeros(2, dtype)
-    v_loop0 = loop_velocity(kin, w0, config)
-    if config.law == 2:
-        delta0 = law2_delta0(eps0, v_loop0, ref0, gains, config.law2_start)
-        q0 = zeros2
-    else:
-        delta0, q0 = zeros2, law1_q0(eps0, v_loop0, ref0, gains, config.law1_start)
-    v_c0 = commanded_velocity(eps0, q0, ref0, gains, delta0, config)
+    q0, delta0 = loop.law.start(eps0, loop.plant.loop_velocity(kin, w0), ref0, gains)
+    v_c0 = loop.law.velocity(eps0, q0, ref0, gains, delta0)
     speed0, heading0 = speed_and_heading_input(v_c0, psi0, config.v_min)
-    rotors = jnp.full((4 if config.actuators == "rotors" else 0,), u1_0 / 4, dtype)
-    zeta = jnp.zeros((1 if config.altitude_ki > 0 else 0,), dtype)
-    h0 = heading0 if config.start == "trim" else psi0
+    rotors = jnp.full((4 if loop.rotors else 0,), u1_0 / 4, dtype)
+    zeta = jnp.zeros((1 if loop.integral else 0,), dtype)
+    h0 = heading0 if loop.trimmed else psi0
     blocks = (vehicle, rotors, q0, zeta, filter3_rest(speed0), filter3_rest(h0))
     return join([*blocks, jnp.zeros(3, dtype)]), delta0
 

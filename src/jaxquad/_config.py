@@ -18,21 +18,68 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-PLANTS = ("nonholonomic", "rigid-body")
-WIND_COUPLINGS = ("along-heading", "air-relative")
+
+class Option(NamedTuple):
+    """A model option: the values a Config field accepts (its default first) and what they
+    mean, in one line. Config's validation, the command's flags (choices and --help) and
+    the options table of docs/model.md §1 all read :data:`OPTIONS`."""
+
+    values: tuple
+    help: str
+
+
+OPTIONS = {
+    "plant": Option(
+        ("nonholonomic", "rigid-body"),
+        "the vehicle: the paper's control model (eqs. 22-26), or the 6-DOF rigid body (eqs. 20-21)",
+    ),
+    "wind_coupling": Option(
+        ("along-heading", "air-relative"),
+        "the velocity the loops act on: the ground velocity, or the air velocity (the "
+        "fixed-wing wind triangle)",
+    ),
+    "lateral": Option(
+        ("none", "ground", "air"),
+        "the rigid body's side-slip loop: roll held at zero, or bank to cancel the ground "
+        "or the air side-slip (a coordinated turn)",
+    ),
+    "lateral_rate": Option(
+        ("measured", "command"),
+        "the turn rate of the bank's centripetal term: psi_dot, or the heading command's",
+    ),
+    "ii_form": Option(
+        ("derived", "paper"),
+        "the I&I speed law: re-derived (the designed poles), or eq. 40 as printed",
+    ),
+    "ii_drag": Option(
+        ("none", "nominal"),
+        "the I&I law's model: drag-free, or with the nominal drag (no steady speed deficit)",
+    ),
+    "law2_a_form": Option(("derived", "paper"), "law 2's A_i: derived, or as printed (eq. 17)"),
+    "law2_integral": Option(
+        ("paper", "exact"),
+        "law 2's integral: eq. 19 as printed, or eq. 18 integrated exactly on any path",
+    ),
+    "law2_start": Option(
+        ("reference", "bumpless"),
+        "law 2's Delta0: zero, or the velocity the loops act on at t = 0",
+    ),
+    "law1_start": Option(
+        ("reference", "bumpless"),
+        "law 1's start: from the reference, or from the flown velocity, fading in law1_fade",
+    ),
+    "start": Option(("hover", "trim"), "the start: at rest, or trimmed on the path"),
+    "actuators": Option(
+        ("ideal", "rotors"),
+        "the actuators: the demand itself, or four rotors (X mixer, limits, motor lag)",
+    ),
+    "control": Option(
+        ("continuous", "sampled"), "the controller: continuous, or sampled every dt (and delayed)"
+    ),
+}
+PLANTS = OPTIONS["plant"].values
 LAWS = (1, 2)
-II_FORMS = ("derived", "paper")
-LAW2_STARTS = ("reference", "bumpless")
-LAW2_A_FORMS = ("derived", "paper")
-LAW2_INTEGRALS = ("paper", "exact")
-LAW1_STARTS = ("reference", "bumpless")
-II_DRAGS = ("none", "nominal")
 BUILTIN_PATHS = ("helix", "figure8", "line")
-STARTS = ("hover", "trim")
-ACTUATORS = ("ideal", "rotors")
-CONTROLS = ("continuous", "sampled")
-LATERALS = ("none", "ground", "air")
-LATERAL_RATES = ("measured", "command")
 # docs/model.md §7: which wind coupling each side-slip loop takes on the rigid body
 LATERAL_COUPLING = {"none": "along-heading", "ground": "along-heading", "air": "air-relative"}
 
@@ -63,20 +110,25 @@ FLIGHT_RIGID_BODY = {
 
 
 class Physical(NamedTuple):
-    """Vehicle constants (paper Table I, docs/model.md §2), as arrays: vmap-able.
+    """Vehicle constants (paper Table I, docs/model.md §2), as arrays: vmap-able. The
+    defaults are the nominal vehicle, declared here once; the Config's fields of the same
+    names default to them.
 
     mass [kg]; ix, iy, iz [kg m^2]; gravity [m/s^2]; drag_x, drag_y, drag_z [1/s]
     (linear drag per unit mass on the air-relative velocity).
     """
 
-    mass: Any
-    ix: Any
-    iy: Any
-    iz: Any
-    gravity: Any
-    drag_x: Any
-    drag_y: Any
-    drag_z: Any
+    mass: Any = 0.429
+    ix: Any = 0.0022
+    iy: Any = 0.0029
+    iz: Any = 0.0048
+    gravity: Any = 9.81
+    drag_x: Any = 0.35
+    drag_y: Any = 0.35
+    drag_z: Any = 0.10
+
+
+_NOMINAL = Physical()  # the nominal vehicle's constants, the Config's defaults
 
 
 def _positive(name: str, value) -> None:
@@ -179,15 +231,15 @@ class Config:
     initial_offset: tuple = (0.0, 0.0, 0.0)
     duration: float = 30.0
     dt: float = 0.005
-    # vehicle, paper Table I; drag per docs/model.md §2
-    mass: float = 0.429
-    ix: float = 0.0022
-    iy: float = 0.0029
-    iz: float = 0.0048
-    gravity: float = 9.81
-    drag_x: float = 0.35
-    drag_y: float = 0.35
-    drag_z: float = 0.10
+    # vehicle, paper Table I; drag per docs/model.md §2 (the values: Physical's defaults)
+    mass: float = _NOMINAL.mass
+    ix: float = _NOMINAL.ix
+    iy: float = _NOMINAL.iy
+    iz: float = _NOMINAL.iz
+    gravity: float = _NOMINAL.gravity
+    drag_x: float = _NOMINAL.drag_x
+    drag_y: float = _NOMINAL.drag_y
+    drag_z: float = _NOMINAL.drag_z
     # fixed loop gains, docs/model.md §7
     kp_phi: float = 225.0
     kd_phi: float = 30.0
@@ -206,21 +258,10 @@ class Config:
     penalty: float = 1e4
 
     def __post_init__(self):
-        _choice("plant", self.plant, PLANTS)
-        _choice("wind_coupling", self.wind_coupling, WIND_COUPLINGS)
         _choice("law", self.law, LAWS)
-        _choice("ii_form", self.ii_form, II_FORMS)
-        _choice("law2_start", self.law2_start, LAW2_STARTS)
-        _choice("law2_a_form", self.law2_a_form, LAW2_A_FORMS)
-        _choice("law2_integral", self.law2_integral, LAW2_INTEGRALS)
-        _choice("law1_start", self.law1_start, LAW1_STARTS)
-        _choice("ii_drag", self.ii_drag, II_DRAGS)
+        for name, option in OPTIONS.items():
+            _choice(name, getattr(self, name), option.values)
         self._check_guidance_pairs()
-        _choice("start", self.start, STARTS)
-        _choice("actuators", self.actuators, ACTUATORS)
-        _choice("control", self.control, CONTROLS)
-        _choice("lateral", self.lateral, LATERALS)
-        _choice("lateral_rate", self.lateral_rate, LATERAL_RATES)
         self._check_lateral()
         if isinstance(self.path, str):
             _choice("path", self.path, BUILTIN_PATHS)

@@ -12,13 +12,18 @@ commutes with R_ref, so the paper's frame algebra reduces to:
 
 Law 1 may start bumpless (``law1_start="bumpless"``, docs/model.md §5): V_c = law 1 + q
 with q(0) = v_loop(0) - V_c,1(0) fading as q_dot = -q / tau. So every law keeps its own
-2-vector q in the same place of the state; :func:`guidance_rate` is its derivative.
+2-vector q in the same place of the state. :func:`guidance_law` resolves a Config's law
+and its forms once, into the :class:`Law` the closed loop calls.
 
 The commands for the controller are ||V_c|| and a gated heading-filter input that is
 NaN-free in value and gradient at V_c = 0.
 """
 
 from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax.numpy as jnp
 
@@ -73,18 +78,6 @@ def law2_exact_integrand(eps, ref, gains):
     return (gains.alpha_v - cd**2) * eps + _skew_apply(gains.mu_v * cd - ref.chi_ddot, eps)
 
 
-def guidance_rate(eps, q, ref, gains, config):
-    """q_dot (2,): law 2's integrand (eps, or the exact form's (A_i - M_i_dot) eps), the
-    fade -q / tau of law 1's bumpless start, or zeros (law 1 from the reference)."""
-    if config.law == 2:
-        if config.law2_integral == "exact":
-            return law2_exact_integrand(eps, ref, gains)
-        return eps
-    if config.law1_start == "bumpless":
-        return -q / config.law1_fade
-    return jnp.zeros_like(eps)
-
-
 def law2_delta0(eps0, v_xy0, ref0, gains, start: str):
     """Delta(t0) of eq. 19: 0 ("reference") or v_xy(0) - V_ref(0) + M_i(0) eps(0) ("bumpless")."""
     if start == "reference":
@@ -92,21 +85,59 @@ def law2_delta0(eps0, v_xy0, ref0, gains, start: str):
     return v_xy0 - ref0.v[:2] + law2_matrices_apply(eps0, jnp.zeros_like(eps0), ref0, gains)
 
 
-def law1_q0(eps0, v_loop0, ref0, gains, start: str):
-    """q(0) of law 1: 0 ("reference") or v_loop(0) - V_c,1(0) ("bumpless"), so that the
-    command starts at the velocity the loops fly (docs/model.md §5)."""
-    if start == "reference":
-        return jnp.zeros_like(eps0)
-    return v_loop0 - law1_velocity(eps0, ref0, gains)
+class Law(NamedTuple):
+    """A guidance law with its options bound (:func:`guidance_law`).
+
+    velocity(eps, q, ref, gains, delta0) -> V_c (2,); rate(eps, q, ref, gains) -> q_dot
+    (2,); start(eps0, v_loop0, ref0, gains) -> (q(0), Delta0), ``v_loop0`` the velocity
+    the loops act on at t = 0.
+    """
+
+    velocity: Callable
+    rate: Callable
+    start: Callable
 
 
-def commanded_velocity(eps, q, ref, gains, delta0, config):
-    """The law's planar velocity command V_c (2,) [m/s] (``config``: law, law1_start,
-    law2_a_form, law2_integral)."""
+def _law1_velocity(eps, q, ref, gains, delta0, *, fades):
+    v_c = law1_velocity(eps, ref, gains)
+    return v_c + q if fades else v_c
+
+
+def _law1_rate(eps, q, ref, gains, *, tau):
+    return jnp.zeros_like(eps) if tau is None else -q / tau
+
+
+def _law1_start(eps0, v_loop0, ref0, gains, *, fades):
+    """q(0): 0 from the reference, or v_loop(0) - V_c,1(0) ("bumpless"), so that the
+    command starts at the velocity the loops fly (docs/model.md §5); Delta0 = 0."""
+    zeros = jnp.zeros_like(eps0)
+    return (v_loop0 - law1_velocity(eps0, ref0, gains) if fades else zeros), zeros
+
+
+def _law2_rate(eps, q, ref, gains, *, exact):
+    return law2_exact_integrand(eps, ref, gains) if exact else eps
+
+
+def _law2_start(eps0, v_loop0, ref0, gains, *, start):
+    return jnp.zeros_like(eps0), law2_delta0(eps0, v_loop0, ref0, gains, start)
+
+
+@functools.cache
+def guidance_law(config) -> Law:
+    """The Config's law (``law``, and ``law1_start``/``law1_fade`` or ``law2_a_form``,
+    ``law2_integral``, ``law2_start``) as a :class:`Law`, resolved once per Config."""
     if config.law == 1:
-        v_c = law1_velocity(eps, ref, gains)
-        return v_c + q if config.law1_start == "bumpless" else v_c
-    return law2_velocity(eps, q, ref, gains, delta0, config.law2_a_form, config.law2_integral)
+        fades = config.law1_start == "bumpless"
+        return Law(
+            functools.partial(_law1_velocity, fades=fades),
+            functools.partial(_law1_rate, tau=config.law1_fade if fades else None),
+            functools.partial(_law1_start, fades=fades),
+        )
+    return Law(
+        functools.partial(law2_velocity, a_form=config.law2_a_form, integral=config.law2_integral),
+        functools.partial(_law2_rate, exact=config.law2_integral == "exact"),
+        functools.partial(_law2_start, start=config.law2_start),
+    )
 
 
 def wrap(a):

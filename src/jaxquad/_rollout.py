@@ -30,10 +30,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxquad._actuators import delay_init, delay_push, delay_rows, effort_integrand, saturated
-from jaxquad._closed_loop import actuator_input, block_field, control_demand, split, start_state
+from jaxquad._closed_loop import (
+    actuator_input,
+    block_field,
+    build,
+    control_demand,
+    split,
+    start_state,
+)
 from jaxquad._config import Config, Physical
 from jaxquad._cost import final_costs, is_healthy, stats_init, stats_update
-from jaxquad._dynamics import kinematics
 from jaxquad._gains import Gains, check_gains
 from jaxquad._guidance import wrap
 from jaxquad._paths import path_function, reference
@@ -129,7 +135,8 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
     block by block, never a flat state vector. ``delay``: None (the Config's own delay) or
     the control delay in steps, a traced integer within the delay line."""
     n, dt = config.n_steps, config.dt
-    sampled = config.control == "sampled"
+    loop = build(config)
+    sampled = loop.sampled
     once = plant.mass / plant.mass  # a run-time one: jaxquad._vector.computed_once
 
     def f(x, r, w, hold):
@@ -163,7 +170,7 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
         k4, _ = f(axpy(dt, k3, x), r1, w1, hold)
         incr = jax.tree.map(lambda a, b, c, d: a + 2 * b + 2 * c + d, k1, k2, k3, k4)
         x1 = axpy(dt / 6, incr, x)
-        kin = kinematics(x1.vehicle, w1, config)
+        kin = loop.plant.kinematics(x1.vehicle, w1)
         dead1 = dead | (valid & ~is_healthy(x1, kin.p, kin.att, r1.p, config))
         dead_at = jnp.where(dead1 & ~dead, k + 1, dead_at)
         frozen = dead1 | ~valid
@@ -176,7 +183,7 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
             sig = sig._replace(u=u_k)
         else:
             u_mix = sig.u
-        sat = saturated(u_mix, config) if config.actuators == "rotors" else jnp.asarray(False)
+        sat = saturated(u_mix, config) if loop.rotors else jnp.asarray(False)
         stats = stats_update(
             stats, phi1, theta1, sat, effort_integrand(u_mix, config), valid & ~dead1, dt
         )
@@ -219,7 +226,7 @@ def _simulate(
     dtype = _dtype_of(gains)
     gains, nominal, plant = _cast(gains, dtype), _cast(nominal, dtype), _cast(plant, dtype)
     n = config.n_steps
-    sampled = config.control == "sampled"
+    loop = build(config)
     traced = delay is not None
     if traced:
         delay = jnp.clip(delay, 0, config.delay_steps)
@@ -241,10 +248,10 @@ def _simulate(
 
     xs = _scan_inputs(at, ref_half, n)
     buf0 = None
-    if sampled:
+    if loop.sampled:
         u_0 = control_demand(x0, at(0), gp.mean + g0, gains, nominal, delta0, config)
         buf0 = delay_init(u_0, delay_rows(config.delay_steps, traced))
-    att0 = kinematics(x0.vehicle, gp.mean + g0, config).att
+    att0 = loop.plant.kinematics(x0.vehicle, gp.mean + g0).att
     carry0 = (x0, g0, jnp.asarray(False), jnp.asarray(-1), buf0, stats_init(att0[0], att0[1]))
     (xn, gn, dead, dead_at, buf_n, stats), outs = jax.lax.scan(
         block, carry0, (jnp.arange(xs[0].shape[0]), xs)
@@ -266,7 +273,8 @@ def _simulate(
 
 def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
     blocks, ws, sig, ref = outs
-    kin = jax.vmap(lambda v, w: kinematics(v, w, config))(blocks.vehicle, ws)
+    loop = build(config)
+    kin = jax.vmap(lambda v, w: loop.plant.kinematics(v, w))(blocks.vehicle, ws)
     t = jnp.arange(config.n_steps + 1, dtype=dtype) * jnp.asarray(config.dt, dtype)
     inf = jnp.asarray(math.inf, dtype)
     return Trajectory(
@@ -282,7 +290,7 @@ def _trajectory(config, costs, dead_at, outs, dtype) -> Trajectory:
         guidance_state=blocks.q,
         inputs=sig.u,
         applied_inputs=sig.applied,
-        rotor_thrust=blocks.rotors if config.actuators == "rotors" else jnp.zeros_like(sig.u),
+        rotor_thrust=blocks.rotors if loop.rotors else jnp.zeros_like(sig.u),
         error=kin.p - ref.p,
         heading_error=wrap(kin.att[:, 2] - ref.chi),
         wind=ws,

@@ -5,8 +5,8 @@ The model reads the components of its small vectors (a state block, the inputs u
 filter's state) through :func:`unstack` instead of one index read per component. The
 values are the same. The difference is in reverse mode: a ``lax.split`` transposes to a
 single concatenate of the components' cotangents, where n index reads transpose to n
-``pad`` ops and their sum, each its own kernel on XLA:CPU (``python -m
-benchmarks.profile_grad`` counts them).
+``pad`` ops and their sum, each its own kernel on XLA:CPU (``python -m benchmarks
+profile --grad`` counts them).
 """
 
 from __future__ import annotations

@@ -37,16 +37,27 @@ class Parser(argparse.ArgumentParser):
         raise UsageError(f"{command}: {message}" if command else message)
 
 
-# flag dest -> Config field (flags left out keep the scenario's value)
-CONFIG_FLAGS = (
-    "plant", "wind_coupling", "ii_form", "ii_drag", "law2_start", "law2_integral",
-    "law1_start", "law1_fade", "path", "duration", "dt", "start",
-    "actuators", "control", "delay", "mass_scale", "drag_scale", "altitude_ki", "lateral",
-    "lateral_gain", "bank_limit", "lateral_rate", "lateral_drag_ff", "kp_phi", "kd_phi",
-)  # fmt: skip
-
-
+# the Config fields set by number flags (the model options' flags come from OPTIONS):
+# (field, help)
+NUMBER_FLAGS = (
+    ("duration", "T [s]"),
+    ("dt", "RK4 step [s]; T / dt must be an integer"),
+    ("delay", "input delay [s], a multiple of dt (sampled control only)"),
+    ("mass_scale", "plant mass and inertias x this (> 0)"),
+    ("drag_scale", "plant drag x this (> 0)"),
+    ("altitude_ki", "altitude-loop integral gain [1/s^3]"),
+    ("law1_fade", "law 1's bumpless fade time constant [s]"),
+    ("lateral_gain", "side-slip feedback k_y [1/s] (> 0)"),
+    ("bank_limit", "bank command limit [rad], in (0, pi/2)"),
+    ("lateral_drag_ff", "lateral-drag feed-forward weight"),
+    ("kp_phi", "roll loop proportional gain [1/s^2]"),
+    ("kd_phi", "roll loop derivative gain [1/s]"),
+)
 LAWS = {"1": [1], "2": [2], "both": [1, 2]}
+
+
+def _flag(field: str) -> str:
+    return "--" + field.replace("_", "-")
 
 
 def add_batch_flags(p) -> None:
@@ -57,29 +68,13 @@ def add_batch_flags(p) -> None:
     p.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
 
 
-def _add_guidance_flags(g) -> None:
-    """The guidance laws' and the I&I law's forms (docs/model.md §5, §7)."""
-    g.add_argument("--ii-form", choices=["derived", "paper"])
-    g.add_argument(
-        "--ii-drag", choices=["none", "nominal"],
-        help="I&I speed law: drag-free design, or with the nominal drag in its model (no "
-        "steady speed deficit)",
-    )  # fmt: skip
-    g.add_argument("--law2-start", choices=["reference", "bumpless"])
-    g.add_argument(
-        "--law2-integral", choices=["paper", "exact"],
-        help="law 2's integral: eq. 19 as printed, or eq. 18 integrated exactly on any path",
-    )  # fmt: skip
-    g.add_argument(
-        "--law1-start", choices=["reference", "bumpless"],
-        help="law 1's start: from the reference, or from the flown velocity, fading",
-    )  # fmt: skip
-    g.add_argument("--law1-fade", type=float, help="law 1's bumpless fade time constant [s]")
-
-
 def add_scenario_flags(p, gains=True, path=True) -> None:
-    """The Config flags (defaults: the scenario's, docs/model.md §11 and §21), gains, x64;
-    ``path=False`` leaves ``--path`` to the command (one that flies several)."""
+    """The Config flags (defaults: the scenario's, docs/model.md §11 and §17): one per
+    model option of ``jaxquad._config.OPTIONS`` (its choices and help from there), the
+    number fields, gains, x64; ``path=False`` leaves ``--path`` to the command (one that
+    flies several)."""
+    from jaxquad._config import BUILTIN_PATHS, OPTIONS
+
     g = p.add_argument_group("scenario (Config fields; a flag left out keeps the scenario's)")
     g.add_argument(
         "--scenario", choices=SCENARIOS, default="paper",
@@ -88,37 +83,12 @@ def add_scenario_flags(p, gains=True, path=True) -> None:
         "rotors, sampled control with 20 ms delay, altitude integral; --plant nonholonomic "
         "for the idealised plant)",
     )  # fmt: skip
-    g.add_argument("--plant", choices=["nonholonomic", "rigid-body"])
-    g.add_argument("--wind-coupling", choices=["along-heading", "air-relative"])
-    _add_guidance_flags(g)
+    for field, option in OPTIONS.items():
+        g.add_argument(_flag(field), choices=option.values, help=option.help)
     if path:
-        g.add_argument("--path", choices=["helix", "figure8", "line"])
-    g.add_argument("--duration", type=float, help="T [s]")
-    g.add_argument("--dt", type=float, help="RK4 step [s]; T / dt must be an integer")
-    g.add_argument("--start", choices=["hover", "trim"], help="hover, or trimmed on the path")
-    g.add_argument("--actuators", choices=["ideal", "rotors"], help="ideal, or four rotors")
-    g.add_argument("--control", choices=["continuous", "sampled"], help="sampled: every dt")
-    g.add_argument(
-        "--delay", type=float, metavar="SECONDS",
-        help="input delay [s], a multiple of dt (sampled control only)",
-    )  # fmt: skip
-    g.add_argument("--mass-scale", type=float, help="plant mass and inertias x this (> 0)")
-    g.add_argument("--drag-scale", type=float, help="plant drag x this (> 0)")
-    g.add_argument("--altitude-ki", type=float, help="altitude-loop integral gain [1/s^3]")
-    g.add_argument(
-        "--lateral", choices=["none", "ground", "air"],
-        help="rigid body's side-slip loop: none (roll held at zero), ground or air side-slip "
-        "(air pairs with --wind-coupling air-relative)",
-    )  # fmt: skip
-    g.add_argument("--lateral-gain", type=float, help="side-slip feedback k_y [1/s] (> 0)")
-    g.add_argument("--bank-limit", type=float, help="bank command limit [rad], in (0, pi/2)")
-    g.add_argument(
-        "--lateral-rate", choices=["measured", "command"],
-        help="turn rate of the bank's centripetal term: psi_dot, or the heading command's",
-    )  # fmt: skip
-    g.add_argument("--lateral-drag-ff", type=float, help="lateral-drag feed-forward weight")
-    g.add_argument("--kp-phi", type=float, help="roll loop proportional gain [1/s^2]")
-    g.add_argument("--kd-phi", type=float, help="roll loop derivative gain [1/s]")
+        g.add_argument("--path", choices=BUILTIN_PATHS)
+    for field, text in NUMBER_FLAGS:
+        g.add_argument(_flag(field), type=float, help=text)
     if gains:
         g.add_argument(
             "--gains", default="paper",
@@ -136,8 +106,10 @@ def config_from(args, **extra):
     """``Config.flight(**flags)`` under ``--scenario flight``, else ``Config(**flags)``;
     flags given explicitly override the scenario. Bad values raise ValueError."""
     from jaxquad import Config
+    from jaxquad._config import OPTIONS
 
-    kw = {k: getattr(args, k) for k in CONFIG_FLAGS if getattr(args, k, None) is not None}
+    fields = (*OPTIONS, "path", *(f for f, _ in NUMBER_FLAGS))
+    kw = {k: getattr(args, k) for k in fields if getattr(args, k, None) is not None}
     kw.update(extra)
     return Config.flight(**kw) if args.scenario == "flight" else Config(**kw)
 
