@@ -152,14 +152,14 @@ def _heldout(ise_by_cell, plants=("rigid-body", "nonholonomic")):
 
 
 def _flights(a1, a2, nh=(1.0, 1.0)):
-    from jaxquad.tuning import compare
+    from benchmarks import search as compare
 
     return compare.flights(_heldout({("rigid-body", 0.045, 2): a1, ("rigid-body", 0.02, 2): a2,
                                      ("nonholonomic", 0.045, 2): list(nh)}))  # fmt: skip
 
 
 def test_search_criterion_decides_each_way():
-    from jaxquad.tuning import compare
+    from benchmarks import search as compare
 
     base = _flights([1.0, 2.0], [1.0, 4.0])
     assert set(base) == {"helix|rigid-body|0.045|2", "helix|rigid-body|0.02|2"}  # the job's plant
@@ -196,8 +196,8 @@ def test_search_criterion_decides_each_way():
 
 
 def test_compare_keeps_the_records_of_runs_whose_folders_are_gone(tmp_path):
+    from benchmarks import search as compare
     from jaxquad._io import write_json
-    from jaxquad.tuning import compare
 
     rec = {"job": "smoke", "method": "cmaes", "seed": 1, "heldout": {"lost": 0, "flights": 4}}
     write_json(str(tmp_path / "compare.json"), {"runs": [rec], "jobs": {}})

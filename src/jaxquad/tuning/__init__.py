@@ -29,9 +29,9 @@ checkpoint.npz; :func:`report` formats the first three for a reader.
 
 Modules: ``_job`` (schema, :class:`Job`), ``_values`` (its value checks), ``_job_paths``
 (its reference paths), ``_genome``, ``_objective``, ``_search`` (the two searches),
-``_checkpoint``, ``_lock``, ``_log``, ``_run`` (phases), ``_finish`` (held-out, files,
-plot), ``_report``; ``compare`` (``python -m jaxquad.tuning.compare``: GA vs CMA-ES on the
-bundled jobs).
+``_checkpoint``, ``_lock``, ``_log``, ``_run`` (phases), ``_refine`` (the refinement),
+``_finish`` (held-out, files, plot), ``_report``. The study that compares searches and
+job variants lives beside the benchmarks (``python -m benchmarks search``).
 """
 
 from jaxquad.tuning._genome import LAW_GAINS, gains_to_genome, genome_to_gains

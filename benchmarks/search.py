@@ -1,8 +1,10 @@
-"""The GA and CMA-ES searches compared at equal budget on the bundled jobs (docs/model.md §19).
+"""The tuning study (docs/tuning.md): the GA and CMA-ES compared at equal budget on the
+bundled jobs, and variants of a job (budgets, objectives, refinement) against each other.
 
-    python -m jaxquad.tuning.compare [--jobs smoke,law1,law2,paper,flight] [--seeds 0-2]
+    python -m benchmarks search [--jobs smoke,law1,law2,paper,flight] [--seeds 0-2]
         [--seeds-for paper=0-1 --seeds-for flight=0-2] [--methods ga,cmaes]
-        [--runs runs/search_compare] [--out results/tuning/search_compare] [--table-only] [--keep]
+        [--arm NAME:KEY=VALUE;... ...] [--runs runs/search_compare]
+        [--out results/tuning/search_compare] [--table-only] [--keep]
 
 Each (job, method, search seed) is one run of the job as the job file states it, with only
 its ``[search] method`` and ``seed`` replaced (``jaxquad tune JOB --search M --search-seed
@@ -434,7 +436,7 @@ def _seeds_for(items) -> dict:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m jaxquad.tuning.compare", description=__doc__.splitlines()[0],
+        prog="python -m benchmarks search", description=__doc__.splitlines()[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )  # fmt: skip
     p.add_argument("--jobs", default=",".join(DEFAULT_JOBS), help="bundled jobs or files")
