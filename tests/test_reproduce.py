@@ -20,9 +20,9 @@ import jaxquad as jq
 from jaxquad import reproduce
 from jaxquad.cli import build_parser
 from jaxquad.cli._common import UsageError
-from jaxquad.reproduce import _claims, _rigid_figures, _run, _tables, _tuned
+from jaxquad.reproduce import _claims, _figures, _run, _tables, _tuned
 from jaxquad.reproduce import _flight as flight
-from jaxquad.reproduce._flight_tables import flight_markdown
+from jaxquad.reproduce._flight import flight_markdown
 from jaxquad.reproduce._rows import rows_of
 
 TUNED = {"lambda_v": 5.0, "alpha_v": 5.0, "mu_v": 3.0, "lam": 30.0, "k_v": 7.0, "k_q": 3.0}
@@ -455,10 +455,10 @@ def test_side_slip_claim_needs_both_rigid_variants_and_checks_each_part():
 def test_rigid_body_flight_figure_is_skipped_without_flight_tuned_gains():
     note = "results/tuning/flight/best_gains.json not found: the flight-tuned rows are skipped"
     meta = {"flight": {"flight_tuned": {"dir": "x", "note": note, "gains": None}}}
-    why = _rigid_figures.flight_figure_skip(meta)
+    why = _figures.flight_figure_skip(meta)
     assert why is not None and note in why
     meta["flight"]["flight_tuned"]["gains"] = FLIGHT_TUNED
-    assert _rigid_figures.flight_figure_skip(meta) is None
+    assert _figures.flight_figure_skip(meta) is None
     assert "rigid_body_flight.png" in reproduce.FIGURES and "rigid_body_flight.png" in (
         reproduce.OUTPUTS
     )

@@ -29,9 +29,9 @@ seeds, 15 s flights, fewer variants) that writes into a new temporary folder unl
 where, and never over a full reproduction.
 
 Modules: ``_variants`` (winds, seeds, gain sets, model variants), ``_tuned`` (the tuning
-outputs), ``_rows`` (flying the variants, the rows), ``_flight`` (the flight section),
-``_tables`` and ``_flight_tables`` (table2.md), ``_claims``, ``_figures`` and
-``_rigid_figures`` (the rigid body's figures), ``_run``.
+outputs), ``_rows`` (flying the variants, the rows), ``_flight`` (the flight section and
+its part of table2.md), ``_tables`` (table2.md), ``_claims``, ``_figures`` (every figure,
+the rigid body's included), ``_envelope``, ``_run``.
 """
 
 from jaxquad.reproduce._claims import CLAIM_KEYS, CLAIMS, check_claims

@@ -13,7 +13,7 @@ from jaxquad._io import atomic_write, machine_info, read_json, write_json
 from jaxquad.reproduce import _envelope, _flight, _tuned
 from jaxquad.reproduce._claims import check_claims
 from jaxquad.reproduce._figures import FIGURES, make_figures
-from jaxquad.reproduce._flight_tables import flight_markdown
+from jaxquad.reproduce._flight import flight_markdown
 from jaxquad.reproduce._rows import add_ratios, fly_variants, steady_states
 from jaxquad.reproduce._tables import table_markdown
 from jaxquad.reproduce._variants import (

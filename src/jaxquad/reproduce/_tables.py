@@ -1,5 +1,5 @@
 """``table2.md``: Table II beside the paper's for each variant and gain set, and the
-claims (the flight section's tables are :mod:`jaxquad.reproduce._flight_tables`)."""
+claims (the flight section's tables are in :mod:`jaxquad.reproduce._flight`)."""
 
 from __future__ import annotations
 
