@@ -51,7 +51,7 @@ def _paths(names, waypoints) -> dict:
     extra = {}
     if waypoints is not None:
         from jaxquad.tuning import find_job
-        from jaxquad.tuning._job_paths import waypoint
+        from jaxquad.tuning._job import waypoint
 
         job = find_job(waypoints)
         extra = {name: waypoint(times, points) for name, times, points in job.waypoints}

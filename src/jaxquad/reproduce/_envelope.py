@@ -19,7 +19,7 @@ FLIGHT_JOB = "flight"  # whose [waypoints.NAME] paths the flight panels fly besi
 
 def _flight_paths() -> dict:
     from jaxquad.tuning import find_job
-    from jaxquad.tuning._job_paths import waypoint
+    from jaxquad.tuning._job import waypoint
 
     job = find_job(FLIGHT_JOB)
     paths = {name: name for name in job.heldout_paths if name in PAPER_PATHS}

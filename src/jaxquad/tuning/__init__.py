@@ -27,8 +27,8 @@ best_gains.json, heldout.json (per held-out path), summary.json, history.csv, re
 convergence.png (with matplotlib), timings.json (seconds, not committed) and
 checkpoint.npz; :func:`report` formats the first three for a reader.
 
-Modules: ``_job`` (schema, :class:`Job`), ``_values`` (its value checks), ``_job_paths``
-(its reference paths), ``_genome``, ``_objective``, ``_search`` (the two searches),
+Modules: ``_job`` (schema, :class:`Job`, its reference paths), ``_values`` (its value
+checks), ``_genome``, ``_objective``, ``_search`` (the two searches),
 ``_checkpoint``, ``_lock``, ``_log``, ``_run`` (phases), ``_refine`` (the refinement),
 ``_finish`` (held-out, files, plot), ``_report``. The study that compares searches and
 job variants lives beside the benchmarks (``python -m benchmarks search``).

@@ -1,6 +1,6 @@
 """The values of a job file: :class:`JobError` and the checks of numbers, seed lists,
-[low, high] pairs and tables that every section's parser shares (``_job``, ``_job_paths``).
-Each error names the key and what it accepts."""
+[low, high] pairs and tables that every section's parser in ``_job`` shares. Each error
+names the key and what it accepts."""
 
 from __future__ import annotations
 
