@@ -108,6 +108,16 @@ class Blocks(NamedTuple):
 
 
 def state_size(config) -> int:
+    """The length of the flat state x of a Config's loop.
+
+    Args:
+        config: the :class:`jaxquad.Config`.
+
+    Returns:
+        The sum of its blocks' sizes: vehicle (9 nonholonomic / 12 rigid-body), rotor
+        thrusts (4 with ``actuators="rotors"``), q (2), zeta (1 with ``altitude_ki > 0``),
+        speed filter (3), heading filter (3), cost accumulators (3).
+    """
     return sum(build(config).sizes)
 
 
@@ -236,10 +246,24 @@ def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None, onc
 
 
 def initial_state(ref0, w0, gains, config, dtype, phys=None):
-    """x(0) and Delta0 (docs/model.md §4, §12): hover or trim at p_ref(0) + offset,
-    integrators zero, rotors at their share of the thrust that holds the plant, each
-    filter at rest at its input's initial value. ``phys``: the plant's constants before
-    ``mass_scale``/``drag_scale`` (default nominal)."""
+    """x(0) and Delta0 (docs/model.md §4, §12), unbatched.
+
+    Hover or trim at p_ref(0) + offset, integrators zero, rotors at their share of the
+    thrust that holds the plant, each filter at rest at its input's initial value.
+
+    Args:
+        ref0: the reference at t = 0, a :class:`jaxquad.RefSample`.
+        w0: the wind at t = 0 (3,) [m/s].
+        gains: scalar :class:`jaxquad.Gains`.
+        config: the :class:`jaxquad.Config`.
+        dtype: the state's dtype.
+        phys: the plant's constants before ``mass_scale``/``drag_scale`` (default
+            nominal).
+
+    Returns:
+        (x0, delta0): the flat state (:func:`state_size`,) and law 2's Delta0 (2,) [m/s]
+        (zeros under law 1 and under ``law2_start="reference"``).
+    """
     return start_state(ref0, w0, gains, config, dtype, config.plant_physical(phys, dtype))
 
 
@@ -262,9 +286,31 @@ def start_state(ref0, w0, gains, config, dtype, plant):
 
 
 def vector_field(t, x, gains, config, wind_grid, delta0, phys=None, hold=None):
-    """f(t, x): the loop with the reference at t and the wind grid linearly interpolated
-    at t (``wind_grid``: (N+1, 3) on the config's time grid). Returns dx/dt. ``phys``:
-    the plant (default nominal); ``hold``: the held actuator input (sampled control)."""
+    """f(t, x): the closed loop as one vector field, for linearisation and ODE solvers.
+
+    The reference is evaluated at t and the wind grid linearly interpolated there
+    (unbatched).
+
+    Args:
+        t: the time [s], a scalar.
+        x: the flat state (:func:`state_size`,); its dtype is the computation's.
+        gains: scalar :class:`jaxquad.Gains`.
+        config: the :class:`jaxquad.Config`.
+        wind_grid: the wind (N+1, 3) [m/s] on the config's time grid (e.g.
+            :func:`jaxquad.wind_grid`).
+        delta0: law 2's Delta0 (2,), from :func:`initial_state`.
+        phys: the plant's constants before ``mass_scale``/``drag_scale`` (default
+            nominal).
+        hold: the held actuator input (sampled control): the demand u (4,) with ideal
+            actuators or the rotor commands T_c (4,) with rotors; None for continuous
+            control.
+
+    Returns:
+        dx/dt, shaped like ``x``.
+
+    Raises:
+        ValueError: under ``control="sampled"`` without ``hold``.
+    """
     nominal = config.physical(x.dtype)
     plant = config.plant_physical(phys, x.dtype)
     ref = reference(path_function(config), jnp.asarray(t, x.dtype))

@@ -110,12 +110,21 @@ FLIGHT_RIGID_BODY = {
 
 
 class Physical(NamedTuple):
-    """Vehicle constants (paper Table I, docs/model.md §2), as arrays: vmap-able. The
-    defaults are the nominal vehicle, declared here once; the Config's fields of the same
-    names default to them.
+    """Vehicle constants (paper Table I, docs/model.md §2), as arrays: vmap-able.
 
-    mass [kg]; ix, iy, iz [kg m^2]; gravity [m/s^2]; drag_x, drag_y, drag_z [1/s]
-    (linear drag per unit mass on the air-relative velocity).
+    The defaults are the nominal vehicle, declared here once; the Config's fields of the
+    same names default to them. Each field is a scalar (one vehicle) or an array with
+    batch axes (one vehicle per flight, e.g. from :func:`scaled_physical`).
+
+    Attributes:
+        mass: vehicle mass m [kg] (0.429).
+        ix: roll moment of inertia [kg m^2] (0.0022).
+        iy: pitch moment of inertia [kg m^2] (0.0029).
+        iz: yaw moment of inertia [kg m^2] (0.0048).
+        gravity: g [m/s^2] (9.81).
+        drag_x: linear drag per unit mass on the air-relative velocity, x axis [1/s] (0.35).
+        drag_y: the same along y [1/s] (0.35).
+        drag_z: the same along z [1/s] (0.10).
     """
 
     mass: Any = 0.429
@@ -157,45 +166,96 @@ def _choice(name: str, value, accepted) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class Config:
-    """Fixed settings of one closed-loop scenario. All units SI, angles in radians.
+    """Fixed settings of one closed-loop scenario; all units SI, angles in radians.
 
-    Model options (docs/model.md §1-7): ``plant`` ("nonholonomic" default, "rigid-body"),
-    ``wind_coupling`` ("along-heading" default, "air-relative"; nonholonomic plant only),
-    ``law`` (1: eq. 8, 2: eqs. 15-19), ``ii_form`` ("derived" default, "paper": the
-    printed eq. 40), ``law2_start`` ("reference" default, "bumpless": Delta(t0)),
-    ``law2_a_form`` ("derived" default, "paper": law 2's A_i as printed).
+    A frozen, hashable dataclass, validated on construction and registered as a static
+    pytree (a jitted function compiles once per distinct Config). The model options'
+    accepted values are :data:`OPTIONS` (the first the default); :meth:`flight` turns the
+    flight scenario's fields (docs/model.md §12-17) on together. On the rigid body
+    ``wind_coupling`` names the velocity the loops act on: "along-heading" (ground) with
+    ``lateral`` "none" or "ground", "air-relative" (air) with ``lateral="air"``.
 
-    Side-slip loop of the rigid body (docs/model.md §7): ``lateral`` ("none" default:
-    roll held at zero; "ground" / "air": bank to cancel the ground / air side-slip, a
-    coordinated turn), ``lateral_gain`` k_y [1/s], ``bank_limit`` phi_max [rad] in
-    (0, pi/2), ``lateral_drag_ff`` k_ff (weight of the lateral-drag feed-forward) and
-    ``lateral_rate`` ("measured": psi_dot, "command": the heading filter's chi_d_dot, as
-    the turn rate r of the centripetal term). On the rigid body ``wind_coupling`` names
-    the velocity the loops act on: "along-heading" (ground) with ``lateral`` "none" or
-    "ground", "air-relative" (air) with ``lateral="air"``.
+    Attributes:
+        plant: "nonholonomic" (default; the paper's control model, eqs. 22-26) or
+            "rigid-body" (the 6-DOF rigid body, eqs. 20-21).
+        wind_coupling: "along-heading" (default) or "air-relative": the velocity the loops
+            act on, the ground or the air velocity (docs/model.md §1-7).
+        law: the guidance law, 1 (eq. 8) or 2 (eqs. 15-19).
+        ii_form: "derived" (default) or "paper": the I&I speed law re-derived, or eq. 40
+            as printed.
+        law2_start: "reference" (default) or "bumpless": law 2's Delta0, zero or Delta(t0)
+            (the velocity the loops act on at t = 0).
+        law2_a_form: "derived" (default) or "paper": law 2's A_i as printed (eq. 17).
+        law2_integral: "paper" (default; eq. 19 as printed) or "exact" (eq. 18 integrated
+            exactly on any path; needs ``law2_a_form="derived"``).
+        law1_start: "reference" (default) or "bumpless": law 1 starts from the flown
+            velocity, fading in over ``law1_fade``.
+        law1_fade: law 1's bumpless fade time constant [s], > 0.
+        ii_drag: "none" (default; the drag-free I&I model) or "nominal" (with the nominal
+            drag: no steady speed deficit; needs ``ii_form="derived"``).
+        start: "hover" (default; at rest) or "trim" (already flying the reference at t = 0).
+        actuators: "ideal" (default; the demand itself) or "rotors" (X mixer, thrust limits,
+            motor lag).
+        control: "continuous" (default) or "sampled" (zero-order hold at 1/dt, delayed by
+            ``delay``).
+        delay: the control delay [s], >= 0, a whole multiple of dt, sampled control only;
+            it also sizes the delay line, so ``rollout``/``evaluate`` may fly any delay up
+            to it, a traced index (docs/model.md §14).
+        mass_scale: the plant's mass and inertias relative to the nominal vehicle the
+            controller knows, > 0 (docs/model.md §15).
+        drag_scale: the plant's drag relative to the nominal vehicle, > 0.
+        altitude_ki: the altitude integral gain [1/s^3], >= 0 (0: no integral).
+        lateral: the rigid body's side-slip loop (docs/model.md §7): "none" (default; roll
+            held at zero), "ground" or "air" (bank to cancel the ground or the air
+            side-slip, a coordinated turn); anything but "none" needs the rigid body.
+        lateral_gain: the side-slip feedback k_y [1/s], > 0.
+        bank_limit: the bank command limit phi_max [rad], in (0, pi/2).
+        lateral_drag_ff: k_ff, the weight of the lateral-drag feed-forward, >= 0.
+        lateral_rate: "measured" (default; psi_dot) or "command" (the heading filter's
+            chi_d_dot): the turn rate r of the bank's centripetal term.
+        arm_length: the rotors' arm length [m] (``actuators="rotors"``).
+        thrust_to_weight: a rotor's thrust limit T_max as a multiple of m g / 4.
+        yaw_moment_ratio: the rotors' yaw moment per unit thrust [m].
+        motor_time_constant: the motor lag [s].
+        path: "helix" (default), "figure8", "line", or any callable ``t -> (3,)`` position
+            [m] such as :func:`jaxquad.waypoint_path`.
+        path_params: overrides of a built-in path's parameters, e.g. ``{"radius": 3.0}``
+            (stored as a sorted tuple of pairs).
+        initial_offset: the start position minus p_ref(0), three numbers [m].
+        duration: T [s]; T / dt must be a positive integer.
+        dt: the RK4 step [s].
+        mass: the nominal vehicle's mass [kg] (paper Table I; default
+            ``Physical().mass``).
+        ix: the nominal roll inertia [kg m^2].
+        iy: the nominal pitch inertia [kg m^2].
+        iz: the nominal yaw inertia [kg m^2].
+        gravity: g [m/s^2].
+        drag_x: the nominal linear drag per unit mass along x [1/s] (docs/model.md §2).
+        drag_y: the same along y [1/s].
+        drag_z: the same along z [1/s].
+        kp_phi: the roll loop's proportional gain [1/s^2] (docs/model.md §7).
+        kd_phi: the roll loop's derivative gain [1/s].
+        kp_z: the altitude loop's proportional gain [1/s^2].
+        kd_z: the altitude loop's derivative gain [1/s].
+        kp_psi: the yaw loop's proportional gain [1/s^2].
+        kd_psi: the yaw loop's derivative gain [1/s].
+        filter_bandwidth: the third-order command filters' bandwidth [rad/s].
+        v_min: the heading gate's speed [m/s]: the heading command is held below it.
+        cos_floor: the floor of cos(phi) cos(theta) in the altitude law, in (0, 1].
+        thrust_min_g: the altitude law's lowest thrust, a multiple of m g (>= 0, below
+            ``thrust_max_g``).
+        thrust_max_g: its highest thrust, a multiple of m g.
+        max_position_error: the divergence limit on ||p - p_ref|| [m] (docs/model.md §8).
+        max_tilt: the divergence limit on |phi| and |theta| [rad].
+        penalty: the ISE of a diverged flight [m^2]; must exceed
+            ``max_position_error**2``.
 
-    Scenario: ``path`` ("helix" default, "figure8", "line", or any callable
-    ``t -> (3,)`` position such as :func:`jaxquad.waypoint_path`), ``path_params``
-    (overrides of a built-in path's parameters, e.g. ``{"radius": 3.0}``),
-    ``initial_offset`` (start position minus p_ref(0) [m]), ``duration`` T [s],
-    ``dt`` [s] (T / dt must be an integer).
-
-    Flight scenario (docs/model.md §12-17; :meth:`flight` turns them on together):
-    ``start`` ("hover" default, "trim": already flying the reference at t = 0),
-    ``actuators`` ("ideal" default, "rotors": X mixer, thrust limits, motor lag, with
-    ``arm_length`` [m], ``thrust_to_weight``, ``yaw_moment_ratio`` [m] and
-    ``motor_time_constant`` [s]), ``control`` ("continuous" default, "sampled": zero-order
-    hold at 1/dt) and ``delay`` [s] (a multiple of dt, sampled control only; it also
-    sizes the delay line, so ``rollout``/``evaluate`` may fly any delay up to it, a
-    traced index, docs/model.md §14),
-    ``mass_scale`` and ``drag_scale`` (the plant's mass/inertias and drag relative to the
-    nominal vehicle the controller knows), ``altitude_ki`` [1/s^3] (altitude integral).
-
-    Vehicle (Table I), drag, fixed loop gains (roll, altitude, yaw), command-filter
-    bandwidth ``filter_bandwidth`` [rad/s], heading gate ``v_min`` [m/s], thrust limits
-    (multiples of m g) and the cos floor of the altitude law; divergence limits
-    ``max_position_error`` [m], ``max_tilt`` [rad] and the cost ``penalty`` [m^2], which
-    must exceed ``max_position_error**2`` (docs/model.md §8).
+    Raises:
+        ValueError: on construction, naming the field (``config.NAME: ...``) and what it
+            accepts: an unknown option value, a number out of range, an option pairing
+            that does not exist (e.g. a side-slip loop on the nonholonomic plant), T / dt
+            not an integer, or a delay that is not a whole multiple of dt or needs
+            sampled control.
     """
 
     plant: str = "nonholonomic"
@@ -370,15 +430,27 @@ class Config:
 
     @classmethod
     def flight(cls, **overrides) -> Config:
-        """The physical loop of docs/model.md §17: the rigid body with the air side-slip
-        loop (k_y = 1/s, r = chi_d_dot, bank limit 0.6 rad, roll loop 64/16), air-relative
-        wind, trimmed start, law 2 bumpless, rotors, sampled control with 20 ms delay,
-        altitude integral 8 s^-3. ``overrides`` are applied on top:
-        ``plant="nonholonomic"`` is the preset of the idealised plant (no side-slip loop,
-        the roll gains at their defaults); ``lateral`` without ``wind_coupling`` takes its
-        pairing ("ground": along-heading) and ``wind_coupling`` without ``lateral`` its
-        loop; ``control="continuous"`` without a ``delay`` also drops the preset's delay,
-        which needs sampled control."""
+        """The physical loop of docs/model.md §17, the flight preset.
+
+        The rigid body with the air side-slip loop (k_y = 1/s, r = chi_d_dot, bank limit
+        0.6 rad, roll loop 64/16), air-relative wind, trimmed start, law 2 bumpless,
+        rotors, sampled control with 20 ms delay, altitude integral 8 s^-3.
+
+        Args:
+            **overrides: Config fields applied on top of the preset.
+                ``plant="nonholonomic"`` is the preset of the idealised plant (no side-slip
+                loop, the roll gains at their defaults); ``lateral`` without
+                ``wind_coupling`` takes its pairing ("ground": along-heading) and
+                ``wind_coupling`` without ``lateral`` its loop; ``control="continuous"``
+                without a ``delay`` also drops the preset's delay, which needs sampled
+                control.
+
+        Returns:
+            The validated :class:`Config`.
+
+        Raises:
+            ValueError: as :class:`Config` does, for a bad field or pairing.
+        """
         fields = dict(FLIGHT_PRESET)
         if overrides.get("plant", "rigid-body") == "rigid-body":
             fields.update(FLIGHT_RIGID_BODY)
@@ -405,17 +477,44 @@ class Config:
         return round(self.duration / self.dt)
 
     def replace(self, **changes) -> Config:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed, validated again.
+
+        Args:
+            **changes: Config fields and their new values.
+
+        Returns:
+            The new :class:`Config` (``self`` is frozen and stays as it is).
+
+        Raises:
+            ValueError: as :class:`Config` does, for a bad field or pairing.
+            TypeError: for a name that is not a Config field.
+        """
         return dataclasses.replace(self, **changes)
 
     def physical(self, dtype=None) -> Physical:
-        """The nominal vehicle constants (what the controller knows), as a
-        :class:`Physical` of scalar arrays."""
+        """The nominal vehicle constants: what the controller knows.
+
+        Args:
+            dtype: the arrays' dtype (default: JAX's default float).
+
+        Returns:
+            A :class:`Physical` of scalar arrays, the Config's ``mass``, ``ix``, ``iy``,
+            ``iz``, ``gravity`` and drag (``mass_scale``/``drag_scale`` not applied).
+        """
         return Physical(*(jnp.asarray(getattr(self, f), dtype=dtype) for f in Physical._fields))
 
     def plant_physical(self, phys: Physical | None = None, dtype=None) -> Physical:
-        """The plant actually flown (docs/model.md §15): ``phys`` (default: the nominal
-        vehicle) with ``mass_scale`` and ``drag_scale`` applied."""
+        """The plant actually flown (docs/model.md §15).
+
+        Args:
+            phys: the plant's constants before scaling (default: the nominal vehicle,
+                :meth:`physical`).
+            dtype: the dtype of the default ``phys`` (ignored when ``phys`` is given).
+
+        Returns:
+            ``phys`` with ``mass_scale`` and ``drag_scale`` applied
+            (:func:`scaled_physical`); ``phys`` itself when both scales are 1.
+        """
         phys = self.physical(dtype) if phys is None else phys
         if self.mass_scale == 1 and self.drag_scale == 1:
             return phys
@@ -423,9 +522,20 @@ class Config:
 
 
 def scaled_physical(phys: Physical, mass_scale=1.0, drag_scale=1.0) -> Physical:
-    """``phys`` with mass and inertias times ``mass_scale`` and the drag coefficients times
-    ``drag_scale`` (docs/model.md §15). Arrays broadcast: scales shaped like a wind batch
-    give one plant per flight for :func:`jaxquad.evaluate`."""
+    """A plant with scaled mass, inertias and drag (docs/model.md §15).
+
+    Args:
+        phys: the constants to scale (e.g. ``Config.physical()``).
+        mass_scale: the factor of the mass and the inertias ix, iy, iz; a scalar or an
+            array.
+        drag_scale: the factor of drag_x, drag_y, drag_z; a scalar or an array.
+
+    Returns:
+        ``phys`` with mass and inertias times ``mass_scale`` and the drag coefficients
+        times ``drag_scale``, every leaf (gravity included) broadcast to the common shape
+        of the scales and ``phys``'s leaves: scales shaped like a wind batch give one
+        plant per flight for :func:`jaxquad.evaluate`.
+    """
     m, d = jnp.asarray(mass_scale), jnp.asarray(drag_scale)
     shape = jnp.broadcast_shapes(m.shape, d.shape, *(jnp.shape(v) for v in phys))
     scaled = phys._replace(

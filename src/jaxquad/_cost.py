@@ -28,10 +28,22 @@ from jaxquad._vector import unstack
 
 
 class Costs(NamedTuple):
-    """Costs of one flight (or a batch, with leading axes): ise, ise_planar, ise_heading
-    [m^2, m^2, rad^2], the ``diverged`` flag (bool), peak_pitch [rad], saturation
-    [fraction of steps], effort [1] and peak_roll [rad] (docs/model.md §18; until
-    divergence)."""
+    """Costs of one flight, or of a batch (every leaf then has the batch's leading axes).
+
+    Each leaf is a scalar per flight, in the rollout's dtype (``diverged``: bool). The
+    extras are taken until divergence (docs/model.md §8, §18).
+
+    Attributes:
+        ise: (1/T) integral ||p - p_ref||^2 dt (3-D, eq. 42) [m^2]; ``config.penalty``
+            for a diverged flight.
+        ise_planar: the same of the planar error (x, y) [m^2]; the penalty if diverged.
+        ise_heading: (1/T) integral wrap(psi - chi_ref)^2 dt [rad^2]; pi^2 if diverged.
+        diverged: whether the flight diverged (bool).
+        peak_pitch: max |theta| over the flight [rad].
+        saturation: the fraction of steps whose demand did not fit the rotors [1].
+        effort: (1/T) integral sum_i ((T_c,i - m g / 4) / (m g / 4))^2 dt [1].
+        peak_roll: max |phi| over the flight [rad] (0 on the nonholonomic plant).
+    """
 
     ise: jax.Array
     ise_planar: jax.Array

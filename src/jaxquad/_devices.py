@@ -6,14 +6,23 @@ import os
 
 
 def use_cpu_cores(n: int | None = None) -> int:
-    """Expose ``n`` CPU cores (default: every usable core, or ``JAXQUAD_CPU_DEVICES``) as
-    JAX CPU devices, so :func:`jaxquad.evaluate` shards a batch across them (XLA runs one
-    device's kernels on one core).
+    """Expose CPU cores as JAX CPU devices, so :func:`jaxquad.evaluate` shards across them.
 
-    Call it before JAX's first computation, as the ``jaxquad`` command does; afterwards JAX
-    keeps the devices it has and this returns their count. An ``XLA_FLAGS`` setting of
-    ``--xla_force_host_platform_device_count`` wins. Returns the number of CPU devices
-    requested (or kept)."""
+    XLA runs one device's kernels on one core. Call it before JAX's first computation, as
+    the ``jaxquad`` command does; afterwards JAX keeps the devices it has. An
+    ``XLA_FLAGS`` setting of ``--xla_force_host_platform_device_count`` wins.
+
+    Args:
+        n: the number of devices (default: ``JAXQUAD_CPU_DEVICES``, else every usable
+            core).
+
+    Returns:
+        The number of CPU devices requested, or, when JAX has already initialised its
+        backends, the number it keeps.
+
+    Raises:
+        ValueError: for ``n`` < 1.
+    """
     import jax
 
     from jaxquad._io import usable_cores

@@ -127,20 +127,37 @@ def evaluate(
 ) -> Costs:
     """Costs of every flight of a batch, without time series.
 
-    ``winds``: a :class:`Wind` whose leaves carry batch axes L (e.g. from
-    :func:`jaxquad.wind_batch`); ``gains``: scalar leaves, or leaves with common batch
-    axes G (every gain set flies every wind, with the same gusts). ``phys``: the plant,
-    scalar leaves (one plant for every flight) or leaves of shape L (one plant per
-    flight, e.g. from :func:`jaxquad.scaled_physical`); the controller always uses the
-    Config's nominal vehicle (docs/model.md §15). ``delay`` [s]: the control delay flown
-    instead of ``config.delay``, a scalar or one per flight (shape L), each a whole
-    multiple of dt in [0, ``config.delay``]: the Config's delay sizes the delay line, and
-    every delay up to it flies the same compiled loop (docs/model.md §14). Returns
-    :class:`Costs` with leading axes G + L. Differentiable in the gains; safe under
-    ``vmap`` and ``grad`` (the input checks skip traced values). With more than one device
-    the wind batch is sharded across ``jax.devices()`` automatically; each device flies its
-    share in passes of at most ``chunk`` flights (a throughput setting; a flight's costs
-    can differ in the last bits with its place in a pass, as XLA:CPU vectorises them).
+    Differentiable in the gains; safe under ``vmap`` and ``grad`` (the input checks skip
+    traced values). The computation runs in the gains' dtype. With more than one device
+    the wind batch is sharded across ``jax.devices()`` automatically.
+
+    Args:
+        gains: :class:`Gains` with scalar leaves, or leaves with common batch axes G
+            (every gain set flies every wind, with the same gusts).
+        config: the scenario.
+        winds: a :class:`Wind` whose leaves carry batch axes L (e.g. from
+            :func:`jaxquad.wind_batch`).
+        phys: the plant, a :class:`Physical` with scalar leaves (one plant for every
+            flight) or leaves of shape L (one plant per flight, e.g. from
+            :func:`jaxquad.scaled_physical`); default the Config's, with
+            ``mass_scale``/``drag_scale`` on top. The controller always uses the Config's
+            nominal vehicle (docs/model.md §15).
+        delay: the control delay [s] flown instead of ``config.delay``, a scalar or one
+            per flight (shape L), each a whole multiple of dt in [0, ``config.delay``]:
+            the Config's delay sizes the delay line, and every delay up to it flies the
+            same compiled loop (docs/model.md §14).
+        chunk: the most flights each device flies in one pass (a throughput setting; a
+            flight's costs can differ in the last bits with its place in a pass, as
+            XLA:CPU vectorises them).
+
+    Returns:
+        :class:`Costs` whose leaves have the leading axes G + L.
+
+    Raises:
+        ValueError: for gains that are not finite and > 0 or whose leaves differ in shape,
+            a bad wind, a ``phys`` or ``delay`` of another shape than a scalar or L, a
+            delay off the grid or outside [0, ``config.delay``], or a ``chunk`` that is
+            not a positive integer.
     """
     args, kwargs, finish = _call(gains, config, winds, phys, delay, chunk)
     return finish(_evaluate_jit(*args, **kwargs))

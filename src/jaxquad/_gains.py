@@ -16,7 +16,11 @@ import jax.numpy as jnp
 class Gains(NamedTuple):
     """Guidance and I&I gains, all strictly positive (units 1/s, 1/s^2 or 1).
 
-    Fields:
+    A NamedTuple pytree: each leaf is a scalar (one gain set) or an array whose leading
+    axes batch gain sets (every leaf the same shape); the computation runs in the gains'
+    dtype.
+
+    Attributes:
         lambda_v: law 1 error-dynamics rate, eq. 4 / 8 [1/s].
         alpha_v: law 2 stiffness, eq. 15 [1/s^2].
         mu_v: law 2 damping, eq. 15 [1/s].
@@ -34,19 +38,44 @@ class Gains(NamedTuple):
 
     @classmethod
     def paper(cls, dtype=None) -> Gains:
-        """The paper's GA result (section V): 5, 5, 0.5, 30, 7, 3."""
+        """The paper's GA result (section V): 5, 5, 0.5, 30, 7, 3.
+
+        Args:
+            dtype: the leaves' dtype (default: JAX's default float).
+
+        Returns:
+            The :class:`Gains` of scalar arrays.
+        """
         return cls.from_values((5.0, 5.0, 0.5, 30.0, 7.0, 3.0), dtype=dtype)
 
     @classmethod
     def from_values(cls, values, dtype=None) -> Gains:
-        """Build from six numbers in field order, as JAX arrays of ``dtype``."""
+        """Build from six numbers in field order.
+
+        Args:
+            values: six numbers (or arrays), in the order of :attr:`_fields`.
+            dtype: the leaves' dtype (default: inferred by ``jnp.asarray``).
+
+        Returns:
+            The :class:`Gains`, each value as a JAX array of ``dtype``.
+        """
         return cls(*(jnp.asarray(v, dtype=dtype) for v in values))
 
     @classmethod
     def from_dict(cls, mapping: dict, base: Gains | None = None, dtype=None) -> Gains:
         """Build from a ``{field: value}`` mapping; missing fields come from ``base``.
 
-        Raises ``ValueError`` naming an unknown field.
+        Args:
+            mapping: {field name: number}; any subset of the six fields.
+            base: the gains of the fields ``mapping`` leaves out (default: :meth:`paper`).
+            dtype: the dtype of the values taken from ``mapping`` (and of the default
+                ``base``).
+
+        Returns:
+            The :class:`Gains`, ``mapping``'s values as scalar arrays of ``dtype``.
+
+        Raises:
+            ValueError: naming an unknown field.
         """
         base = cls.paper(dtype) if base is None else base
         unknown = sorted(set(mapping) - set(cls._fields))
@@ -59,7 +88,14 @@ class Gains(NamedTuple):
         return cls(**vals)
 
     def to_dict(self) -> dict[str, float]:
-        """Plain ``{field: float}`` for JSON (scalar gains only)."""
+        """Plain ``{field: float}`` for JSON (scalar gains only).
+
+        Returns:
+            {field name: float}, in field order.
+
+        Raises:
+            TypeError: for batched gains (a leaf with more than one element).
+        """
         return {k: float(v) for k, v in self._asdict().items()}
 
 

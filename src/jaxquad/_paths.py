@@ -74,7 +74,20 @@ def path_function(config) -> Callable:
 
 
 class RefSample(NamedTuple):
-    """The reference at one time: p, v, a (3,) [m, m/s, m/s^2]; chi, chi_dot, chi_ddot."""
+    """The reference path and its guidance quantities at one time (docs/model.md §4).
+
+    Unbatched from :func:`reference`; leaves gain a leading axis when vmapped over a time
+    grid (:func:`jaxquad.reference_grid`).
+
+    Attributes:
+        p: the position p_ref (3,) [m].
+        v: the velocity V_ref = dp/dt (3,) [m/s].
+        a: the acceleration (3,) [m/s^2].
+        chi: the course angle chi_ref = atan2(y_dot, x_dot) [rad].
+        chi_dot: its rate (x_dot y_ddot - y_dot x_ddot) / (x_dot^2 + y_dot^2) [rad/s]
+            (0 where the planar speed is 0).
+        chi_ddot: d/dt chi_dot [rad/s^2].
+    """
 
     p: jax.Array
     v: jax.Array
@@ -90,7 +103,19 @@ def _safe_div(num, den):
 
 
 def reference(p_fn: Callable, t) -> RefSample:
-    """Sample p_ref and its guidance quantities at scalar time ``t`` (unbatched)."""
+    """Sample p_ref and its guidance quantities at one time (unbatched).
+
+    Derivatives come from forward-mode autodiff of ``p_fn`` (paper eqs. 9-14 with
+    gamma_ref = 0); vmap over ``t`` for a time grid.
+
+    Args:
+        p_fn: the path, a pure function ``t -> (3,)`` position [m] (a built-in path, a
+            :func:`waypoint_path`, or any differentiable callable).
+        t: the time [s], a scalar (its dtype is the samples').
+
+    Returns:
+        The :class:`RefSample` at ``t``.
+    """
 
     def d1(s):
         return jax.jvp(p_fn, (s,), (jnp.ones_like(s),))[1]
@@ -166,5 +191,21 @@ class WaypointPath:
 
 
 def waypoint_path(times, points) -> WaypointPath:
-    """Sampled waypoints through a smooth (C2 cubic-spline) interpolant."""
+    """A path through timed waypoints: a smooth (C2 natural cubic-spline) interpolant.
+
+    The result is usable as ``Config(path=...)`` and hashes by value, so equal waypoint
+    sets share one compiled rollout; beyond the last time the path continues on the last
+    cubic piece.
+
+    Args:
+        times: (K,) strictly increasing times [s], K >= 2.
+        points: (K, 3) finite positions [m], one per time.
+
+    Returns:
+        A :class:`WaypointPath`, callable as ``t -> (3,)`` position [m] in ``t``'s dtype.
+
+    Raises:
+        ValueError: for fewer than 2 or not strictly increasing times, or points not of
+            finite shape (K, 3).
+    """
     return WaypointPath(times, points)

@@ -55,21 +55,40 @@ from jaxquad._wind import (
 
 
 class Trajectory(NamedTuple):
-    """One flight on the grid t_k, k = 0..N (shapes for N+1 samples).
+    """One flight on the grid t_k = k dt, k = 0..N (N+1 samples), from :func:`rollout`.
 
-    t (N+1,) [s]; position, reference, velocity, wind (N+1, 3) [m, m, m/s, m/s];
-    attitude (N+1, 3) (phi, theta, psi) [rad]; forward_speed (N+1,) [m/s];
-    velocity_command (N+1, 2) the guidance law's V_c [m/s]; speed_command (N+1,) ||V_c||;
-    heading_command (N+1,) filtered chi_d [rad]; guidance_state (N+1, 2) q: law 2's
-    integral state, law 1's fading start offset (zeros from the reference start), docs/model.md
-    §5; inputs (N+1, 4) the controller's demand
-    (u1 [N], u2..u4 [N m]; sampled once per step under sampled control);
-    applied_inputs (N+1, 4) what reaches the plant at t_k (the delayed held demand, or
-    M T of the rotors); rotor_thrust (N+1, 4) the rotors' thrusts T [N] (zeros with ideal
-    actuators); error (N+1, 3) p - p_ref [m]; heading_error (N+1,) wrap(psi - chi_ref)
-    [rad]; ise, ise_planar, ise_heading, diverged, peak_pitch, saturation, effort,
-    peak_roll: the costs (docs/model.md §8, §18); diverged_at: time of divergence [s] (inf if none).
-    After divergence the series hold the frozen state.
+    Every array is in the rollout's dtype (the gains'); after divergence the series hold
+    the frozen state.
+
+    Attributes:
+        t: the times (N+1,) [s].
+        position: p (N+1, 3) [m].
+        reference: p_ref (N+1, 3) [m].
+        velocity: the inertial velocity (N+1, 3) [m/s].
+        attitude: (phi, theta, psi) (N+1, 3) [rad].
+        forward_speed: the controller's forward speed (N+1,) [m/s].
+        velocity_command: the guidance law's V_c (N+1, 2) [m/s].
+        speed_command: ||V_c|| (N+1,) [m/s].
+        heading_command: the filtered chi_d (N+1,) [rad].
+        guidance_state: q (N+1, 2): law 2's integral state, law 1's fading start offset
+            (zeros from the reference start), docs/model.md §5.
+        inputs: the controller's demand (N+1, 4): u1 [N], u2..u4 [N m]; sampled once per
+            step under sampled control.
+        applied_inputs: what reaches the plant at t_k (N+1, 4): the delayed held demand,
+            or M T of the rotors.
+        rotor_thrust: the rotors' thrusts T (N+1, 4) [N] (zeros with ideal actuators).
+        error: p - p_ref (N+1, 3) [m].
+        heading_error: wrap(psi - chi_ref) (N+1,) [rad].
+        ise: the flight's ISE [m^2], a scalar, as in :class:`jaxquad.Costs`
+            (docs/model.md §8, §18); so are the next seven.
+        ise_planar: the planar ISE [m^2].
+        ise_heading: the heading ISE [rad^2].
+        diverged: whether the flight diverged (bool).
+        peak_pitch: max |theta| [rad].
+        saturation: the fraction of saturated steps [1].
+        effort: the control effort [1].
+        peak_roll: max |phi| [rad].
+        diverged_at: the time of divergence [s] (inf if none).
     """
 
     t: jax.Array
@@ -105,7 +124,17 @@ def _dtype_of(gains):
 
 
 def reference_grid(config: Config, dtype):
-    """RefSample at t = j dt / 2, j = 0..2N (leading axis 2N+1)."""
+    """The reference on the rollout's grid and its half steps.
+
+    Args:
+        config: the :class:`Config` whose path (``path``, ``path_params``) and grid
+            (``dt``, ``n_steps``) are sampled.
+        dtype: the samples' dtype.
+
+    Returns:
+        A :class:`jaxquad.RefSample` at t = j dt / 2, j = 0..2N, every leaf with a leading
+        axis of 2N+1.
+    """
     ts = jnp.arange(2 * config.n_steps + 1, dtype=dtype) * jnp.asarray(config.dt / 2, dtype)
     return jax.vmap(lambda t: reference(path_function(config), t))(ts)
 
@@ -376,14 +405,29 @@ def rollout(
     *,
     delay=None,
 ):
-    """Fly one flight: scalar ``gains``, one unbatched ``wind`` (default: calm air).
+    """Fly one flight and record its time series and costs.
 
-    Returns a :class:`Trajectory` (time series and costs). ``phys`` replaces the plant's
-    constants (default: the Config's; ``mass_scale``/``drag_scale`` apply on top); the
-    controller always uses the Config's nominal vehicle (docs/model.md §15). ``delay``
-    [s]: the control delay flown instead of ``config.delay``, a whole multiple of dt in
-    [0, ``config.delay``] (the Config's delay sizes the delay line; every delay up to it
-    flies the same compiled loop, docs/model.md §14).
+    Jit-compiled once per Config (its path set aside), shape and dtype; differentiable in
+    the gains. The computation runs in the gains' dtype.
+
+    Args:
+        gains: scalar :class:`Gains` (float32 or float64 leaves).
+        config: the scenario.
+        wind: one unbatched :class:`Wind` (default: calm air, :meth:`Wind.calm`).
+        phys: the plant's constants, a :class:`Physical` of scalars (default: the
+            Config's; ``mass_scale``/``drag_scale`` apply on top); the controller always
+            uses the Config's nominal vehicle (docs/model.md §15).
+        delay: the control delay [s] flown instead of ``config.delay``, a whole multiple
+            of dt in [0, ``config.delay``] (the Config's delay sizes the delay line; every
+            delay up to it flies the same compiled loop, docs/model.md §14).
+
+    Returns:
+        The flight's :class:`Trajectory`.
+
+    Raises:
+        ValueError: for gains that are not scalar or not finite and > 0, a batched or bad
+            wind, a ``phys`` that is not a scalar :class:`Physical`, or a delay off the
+            grid or outside [0, ``config.delay``].
     """
     wind = Wind.calm() if wind is None else wind
     gshape, wshape = _check_inputs(gains, config, wind)

@@ -33,9 +33,15 @@ LENGTH_SCALE_V = 2.0  # L_v [m]
 class Wind(NamedTuple):
     """One wind realisation (or a batch, with leading axes on every leaf).
 
-    speed: mean speed W [m/s] >= 0; direction: beta_w [rad] (pi/2 = +Y);
-    intensity_h, intensity_v: turbulence intensities I_h, I_v (sigma = I W);
-    key: PRNG key (uint32 (..., 2)) of the gusts.
+    The mean wind W (cos beta_w, sin beta_w, 0) plus Ornstein-Uhlenbeck gusts drawn from
+    ``key`` (docs/model.md §3).
+
+    Attributes:
+        speed: mean speed W [m/s] >= 0.
+        direction: beta_w [rad] (pi/2 = +Y).
+        intensity_h: horizontal turbulence intensity I_h (sigma = I_h W).
+        intensity_v: vertical turbulence intensity I_v (sigma = I_v W).
+        key: PRNG key (uint32 (..., 2)) of the gusts.
     """
 
     speed: jax.Array
@@ -46,7 +52,22 @@ class Wind(NamedTuple):
 
     @classmethod
     def create(cls, speed=0.0, direction=math.pi / 2, turbulence=0.2, intensity_v=None, seed=0):
-        """One realisation; ``turbulence`` is I_h, and I_v defaults to I_h / 2."""
+        """One realisation.
+
+        Args:
+            speed: mean speed W [m/s], >= 0.
+            direction: beta_w [rad] (default pi/2: +Y).
+            turbulence: I_h.
+            intensity_v: I_v (default ``turbulence / 2``).
+            seed: the gust seed: the gusts of ``PRNGKey(seed)``.
+
+        Returns:
+            An unbatched :class:`Wind` (floats of JAX's default float dtype).
+
+        Raises:
+            ValueError: for a negative or non-finite speed or intensity, or a non-finite
+                direction (naming the field).
+        """
         iv = turbulence / 2 if intensity_v is None else intensity_v
         w = cls(
             jnp.asarray(speed, dtype=float),
@@ -60,13 +81,33 @@ class Wind(NamedTuple):
 
     @classmethod
     def calm(cls) -> Wind:
-        """No wind at all."""
+        """No wind at all.
+
+        Returns:
+            An unbatched :class:`Wind` of speed 0 and no turbulence (seed 0).
+        """
         return cls.create(0.0, turbulence=0.0)
 
 
 def wind_batch(mean_speeds, seeds, direction=math.pi / 2, turbulence=0.2, intensity_v=None) -> Wind:
-    """Every mean speed with every seed: a ``Wind`` with one leading axis of
-    ``len(mean_speeds) * len(seeds)``, speed-major (index = i_speed * n_seeds + i_seed)."""
+    """Every mean speed with every seed, as one batch of winds.
+
+    Args:
+        mean_speeds: the mean speeds W [m/s], each >= 0.
+        seeds: the gust seeds (integers); seed s draws the gusts of ``PRNGKey(s)``.
+        direction: beta_w [rad] of every wind (default pi/2: +Y).
+        turbulence: I_h of every wind.
+        intensity_v: I_v of every wind (default ``turbulence / 2``).
+
+    Returns:
+        A :class:`Wind` with one leading axis of ``len(mean_speeds) * len(seeds)``,
+        speed-major (index = i_speed * n_seeds + i_seed); floats of JAX's default float
+        dtype.
+
+    Raises:
+        ValueError: for empty ``mean_speeds`` or ``seeds``, non-integer seeds, or
+            negative or non-finite speeds and intensities (naming the field).
+    """
     speeds = np.asarray(mean_speeds, dtype=np.float64).reshape(-1)
     seeds = np.asarray(seeds).reshape(-1)
     if speeds.size == 0 or seeds.size == 0:
@@ -170,7 +211,18 @@ def gust_next(g, n_k, gp: GustParams):
 
 
 def wind_grid(wind: Wind, config, dtype=None) -> jax.Array:
-    """The wind w(t_k) on the rollout's grid, k = 0..N: (N+1, 3) [m/s]. Unbatched."""
+    """The wind w(t_k) on the rollout's grid, k = 0..N (unbatched).
+
+    The gusts are those the rollout flies (the same noise blocks, docs/model.md §3).
+
+    Args:
+        wind: one unbatched :class:`Wind`.
+        config: the :class:`jaxquad.Config` whose grid (``dt``, ``n_steps``) is sampled.
+        dtype: the result's dtype (default: JAX's default float).
+
+    Returns:
+        The (N+1, 3) wind [m/s], N = ``config.n_steps``.
+    """
     dtype = jnp.result_type(float) if dtype is None else dtype
     gp = gust_params(wind, config.dt, dtype)
     n_blocks = -(-config.n_steps // NOISE_BLOCK)
