@@ -37,8 +37,18 @@ REPORT_FIELDS = (
 
 
 def parse_speeds(text: str) -> list[float]:
-    """'0:15:0.5' (start:stop:step, stop included) or '0,1,5,10' -> ascending speeds
-    [m/s]. ValueError (without a field name: the caller adds its own) on anything else."""
+    """Parse a grid of mean wind speeds: '0:15:0.5' or '0,1,5,10'.
+
+    Args:
+        text: start:stop:step (stop included, step > 0, stop >= start) or a
+            comma-separated list.
+
+    Returns:
+        The speeds [m/s], finite, >= 0 and strictly ascending.
+
+    Raises:
+        ValueError: on anything else (without a field name: the caller adds its own).
+    """
     text = text.strip()
     try:
         if ":" in text:
@@ -98,8 +108,20 @@ def speed_rows(costs, speeds, n_seeds) -> list[dict]:
 
 
 def limits(rows, pitch_limit: float = PITCH_LIMIT, roll_limit: float = ROLL_LIMIT) -> dict:
-    """{"limit_diverged", "limit_attitude"} of speed rows (ascending): the last speed
-    before the first failing row (None if the first fails)."""
+    """The two limits of one cell's speed rows, walked upward from the first speed.
+
+    Args:
+        rows: the speed rows (:data:`ROW_FIELDS`, as :func:`envelope` writes them),
+            ascending in ``wind_speed``.
+        pitch_limit: the peak pitch ``limit_attitude`` allows [rad].
+        roll_limit: the peak roll ``limit_attitude`` allows [rad].
+
+    Returns:
+        {"limit_diverged", "limit_attitude"}: each the last speed [m/s] before the first
+        failing row (None if the first fails). A row fails ``limit_diverged`` when a
+        flight diverged, and ``limit_attitude`` when, besides, its peak pitch or roll
+        exceeds its limit.
+    """
 
     def walk(ok):
         last = None
@@ -123,8 +145,10 @@ def envelope(
     turbulence: float = 0.2, direction: float = math.pi / 2,
     pitch_limit: float = PITCH_LIMIT, roll_limit: float = ROLL_LIMIT,
 ) -> dict:  # fmt: skip
-    """The envelope report of ``gains`` under ``config`` (its law replaced by each of
-    ``laws``) on each path of ``paths`` ({name: built-in name or callable t -> (3,)}).
+    """The envelope report of a gain set: per path and law, the largest mean wind it flies.
+
+    ``config``'s law is replaced by each of ``laws`` and its path by each of ``paths``;
+    the speeds x seeds fly as one :func:`jaxquad.evaluate` batch per path and law.
 
     Args:
         gains: a scalar :class:`jaxquad.Gains`.
@@ -134,16 +158,18 @@ def envelope(
         laws: the guidance laws, each 1 or 2.
         wind_speeds: the grid of mean wind speeds [m/s], strictly ascending, >= 0.
         seeds: the gust seeds flown at every speed.
-        turbulence, direction: the winds' I_h and direction beta_w [rad].
-        pitch_limit, roll_limit: the attitude limits of ``limit_attitude`` [rad].
+        turbulence: the winds' I_h.
+        direction: the winds' direction beta_w [rad].
+        pitch_limit: the peak pitch limit of ``limit_attitude`` [rad], > 0.
+        roll_limit: the peak roll limit of ``limit_attitude`` [rad], > 0.
 
     Returns:
         A JSON-able dict of :data:`REPORT_FIELDS`; ``cells`` holds one dict of
         :data:`CELL_FIELDS` per (path, law), path-major, each with its speed ``rows``.
 
     Raises:
-        ValueError: on an empty path set, a law other than 1 or 2, a bad speed grid or
-            bad limits.
+        ValueError: on an empty path set, a law other than 1 or 2, a bad speed grid, no
+            seeds or bad limits (and as :func:`jaxquad.evaluate` does for bad gains).
     """
     import jaxquad as jq
 
@@ -181,8 +207,18 @@ def envelope(
 
 
 def check_report(report) -> dict:
-    """``report`` if it has the envelope's fields (e.g. read back from ``--json``), else
-    ValueError naming what is missing."""
+    """Check that a report read back (e.g. from ``--json``) has the envelope's fields.
+
+    Args:
+        report: the parsed JSON.
+
+    Returns:
+        ``report`` itself.
+
+    Raises:
+        ValueError: naming what is missing: a field of :data:`REPORT_FIELDS`, or of
+            :data:`CELL_FIELDS` in a cell.
+    """
     if not isinstance(report, dict):
         raise ValueError("envelope report: expected a JSON object")
     missing = [k for k in REPORT_FIELDS if k not in report]
@@ -202,8 +238,17 @@ def _limit_text(v, top) -> str:
 
 
 def format_report(report, header: str = "") -> str:
-    """A readable table: per path and law the two limits, then per speed the fraction
-    diverged and the median ISE."""
+    """A readable table of an envelope report.
+
+    Args:
+        report: a report of :func:`envelope`.
+        header: a first line (none if empty).
+
+    Returns:
+        The text: per path and law the two limits (">= v" where nothing failed on the
+        grid, "none" where its first speed fails), then per speed the diverged count and
+        the median ISE [m^2].
+    """
     lines = [header] if header else []
     attitude = f"and pitch <= {report['pitch_limit']:g}, roll <= {report['roll_limit']:g} rad"
     lines.append(f"{'path':<10} {'law':>3} {'no divergence up to [m/s]':>26} {attitude:>36}")

@@ -61,10 +61,20 @@ def _check_number(name, value, minimum=0.0):
 
 
 def delay_grid(dt: float, max_delay: float = DELAY_MAX) -> tuple[float, ...]:
-    """The grid delays 0, 5, 10, ... ms up to ``max_delay`` [s] (inclusive), as floats.
+    """The grid delays 0, 5, 10, ... ms up to ``max_delay`` (inclusive).
 
-    Each grid delay must be a whole number of steps: raises ValueError naming ``dt``
-    when ``dt`` does not divide 5 ms (e.g. dt = 0.01 s)."""
+    Args:
+        dt: the RK4 step [s]; it must divide the grid step of 5 ms, so that each grid
+            delay is a whole number of steps.
+        max_delay: the top of the grid [s], >= 0 (default :data:`DELAY_MAX`, 100 ms).
+
+    Returns:
+        The delays [s], as floats, ascending from 0.
+
+    Raises:
+        ValueError: naming ``dt`` when it is not a positive number dividing 5 ms (e.g.
+            dt = 0.01 s), or for a negative or non-finite ``max_delay``.
+    """
     _check_number("dt", dt)
     if dt <= 0:
         raise ValueError(f"robustness.dt: must be > 0, got {dt!r}")
@@ -140,20 +150,33 @@ def delay_line(config, max_delay: float = DELAY_MAX):
 def delay_margins(
     gains, config, winds, groups=None, max_delay: float = DELAY_MAX, known=None
 ) -> dict:
-    """The delay margin of each group of flights.
+    """The delay margin of each group of flights (sampled control forced).
 
-    ``groups``: {name: boolean mask over the flattened wind batch} (default: one group
-    "all" of every flight). Walks :func:`delay_grid` upward, one :func:`jaxquad.evaluate`
-    per grid delay, all on one compiled loop (:func:`delay_line`, the delay a traced
-    argument), and stops after the first delay at which every group has a diverged
-    flight. Returns ``{"delays_flown": [...], "max_delay": top of the grid, "groups":
-    {name: {"delay_margin", "first_diverged_delay", "n_diverged", "n_flights"}}}``:
-    ``delay_margin`` is the last grid delay before the group's first divergence (None if
-    it diverges at 0), ``first_diverged_delay`` that delay (None if none diverged on the
-    grid, and then ``delay_margin`` is the grid's top) and ``n_diverged`` the count of the
-    group's diverged flights there (0 if none). ``known``: {Config: Costs} of these gains
-    on these winds already evaluated (a grid delay whose :func:`delay_config` is a key
-    is not flown again).
+    Walks :func:`delay_grid` upward, one :func:`jaxquad.evaluate` per grid delay, all on
+    one compiled loop (:func:`delay_line`, the delay a traced argument), and stops after
+    the first delay at which every group has a diverged flight.
+
+    Args:
+        gains: the gain set (scalar :class:`jaxquad.Gains`).
+        config: the scenario; its ``control`` and ``delay`` are replaced per grid delay.
+        winds: the wind batch (:class:`jaxquad.Wind`).
+        groups: {name: boolean mask (n,) over the flattened wind batch of n flights}
+            (default: one group "all" of every flight).
+        max_delay: the top of the grid [s] (default 100 ms).
+        known: {Config: Costs} of these gains on these winds already evaluated (a grid
+            delay whose :func:`delay_config` is a key is not flown again).
+
+    Returns:
+        ``{"delays_flown": [...], "max_delay": top of the grid, "groups": {name:
+        {"delay_margin", "first_diverged_delay", "n_diverged", "n_flights"}}}`` (delays
+        in s): ``delay_margin`` is the last grid delay before the group's first
+        divergence (None if it diverges at 0), ``first_diverged_delay`` that delay (None
+        if none diverged on the grid, and then ``delay_margin`` is the grid's top) and
+        ``n_diverged`` the count of the group's diverged flights there (0 if none).
+
+    Raises:
+        ValueError: for a bad grid (:func:`delay_grid`), a bad wind, or a group that is
+            not a non-empty boolean mask of the batch's flat shape.
     """
     import jaxquad as jq
 
@@ -193,9 +216,22 @@ def delay_margins(
 
 
 def delay_margin(gains, config, winds, max_delay: float = DELAY_MAX) -> float | None:
-    """The largest grid delay d [s] such that no flight of ``winds`` diverges at d or at
-    any smaller grid delay (sampled control forced); None if flights diverge at d = 0.
-    See :func:`delay_margins`."""
+    """The delay margin of every flight of ``winds`` together (sampled control forced).
+
+    Args:
+        gains: the gain set (scalar :class:`jaxquad.Gains`).
+        config: the scenario.
+        winds: the wind batch.
+        max_delay: the top of the grid [s] (default 100 ms).
+
+    Returns:
+        The largest grid delay d [s] such that no flight diverges at d or at any smaller
+        grid delay; the grid's top when none diverged on it; None if flights diverge at
+        d = 0. See :func:`delay_margins`.
+
+    Raises:
+        ValueError: as :func:`delay_margins` does.
+    """
     return delay_margins(gains, config, winds, None, max_delay)["groups"]["all"]["delay_margin"]
 
 
@@ -203,13 +239,28 @@ def delay_margin(gains, config, winds, max_delay: float = DELAY_MAX) -> float | 
 
 
 def corner_costs(gains, config, winds, nominal_costs=None, line=None) -> list:
-    """[((mass_scale, drag_scale), Costs)] for the nominal plant (1, 1), then each of
-    :data:`CORNERS`: one :func:`jaxquad.evaluate` per plant, all on the config's compiled
-    loop (the scaled plant is passed as ``phys``; the controller keeps the nominal
-    values). ``nominal_costs``: ``evaluate(gains, config, winds)`` if already known.
-    ``line``: a Config whose delay line holds ``config.delay`` (:func:`delay_line` of a
-    sampled ``config``), flown at ``delay=config.delay`` instead of ``config`` (the same
-    costs, bitwise, on the delay walk's compiled loop)."""
+    """The costs of the nominal plant and of each mass/drag corner.
+
+    One :func:`jaxquad.evaluate` per plant, all on the config's compiled loop (the scaled
+    plant is passed as ``phys``; the controller keeps the nominal values).
+
+    Args:
+        gains: the gain set (scalar :class:`jaxquad.Gains`).
+        config: the scenario, with ``mass_scale`` and ``drag_scale`` at 1.
+        winds: the wind batch.
+        nominal_costs: ``evaluate(gains, config, winds)`` if already known.
+        line: a Config whose delay line holds ``config.delay`` (:func:`delay_line` of a
+            sampled ``config``), flown at ``delay=config.delay`` instead of ``config``
+            (the same costs, bitwise, on the delay walk's compiled loop).
+
+    Returns:
+        [((mass_scale, drag_scale), Costs)] for the nominal plant (1, 1), then each of
+        :data:`CORNERS`; each Costs shaped like the wind batch.
+
+    Raises:
+        ValueError: for a config whose ``mass_scale`` or ``drag_scale`` is not 1, or a
+            ``line`` that is not ``config`` with sampled control and a longer delay line.
+    """
     import jaxquad as jq
     from jaxquad._rollout import _dtype_of
 
@@ -267,8 +318,23 @@ def corner_rows(costs, law, mask=None) -> tuple[dict, list[dict]]:
 
 
 def corners(gains, config, winds, line=None) -> dict:
-    """{"nominal": row, "corners": [rows]} over every flight of ``winds`` (``line``: see
-    :func:`corner_costs`)."""
+    """The mass/drag corners' summary over every flight of ``winds``.
+
+    Args:
+        gains: the gain set (scalar :class:`jaxquad.Gains`).
+        config: the scenario (its law is the rows' law), with ``mass_scale`` and
+            ``drag_scale`` at 1.
+        winds: the wind batch.
+        line: see :func:`corner_costs`.
+
+    Returns:
+        {"nominal": row, "corners": [rows]}, each row of :data:`ROW_FIELDS`
+        (:func:`corner_rows`): ISE mean [m^2] over the flights that flew, diverged count,
+        peak pitch and roll [rad], ratio to the nominal ISE mean.
+
+    Raises:
+        ValueError: as :func:`corner_costs` does.
+    """
     nominal, rows = corner_rows(corner_costs(gains, config, winds, line=line), config.law)
     return {"nominal": nominal, "corners": rows}
 
@@ -277,11 +343,29 @@ def corners(gains, config, winds, line=None) -> dict:
 
 
 def assess(gains, config, winds, laws=(1, 2), max_delay: float = DELAY_MAX, detail=False):
-    """Per law (``config.replace(law=law)``): {"law", "delay_margin", "nominal",
-    "corners"} over every flight of ``winds``; ``detail`` adds "delay_walk" (the result of
-    :func:`delay_margins`). With sampled control and a delay within the grid the corners
-    fly the delay walk's loop (one compile per law), and the walk reuses their nominal
-    flights at the Config's delay."""
+    """The delay margin and the mass/drag corners of a gain set, per law.
+
+    With sampled control and a delay within the grid the corners fly the delay walk's
+    loop (one compile per law), and the walk reuses their nominal flights at the Config's
+    delay.
+
+    Args:
+        gains: the gain set (scalar :class:`jaxquad.Gains`).
+        config: the scenario, flown as ``config.replace(law=law)``; ``mass_scale`` and
+            ``drag_scale`` at 1.
+        winds: the wind batch.
+        laws: the guidance laws, each 1 or 2.
+        max_delay: the top of the delay grid [s] (default 100 ms).
+        detail: add "delay_walk" (the result of :func:`delay_margins`) to each entry.
+
+    Returns:
+        A JSON-able list, one entry per law: {"law", "delay_margin" (s, or None),
+        "nominal", "corners"} over every flight of ``winds`` (rows as in :func:`corners`).
+
+    Raises:
+        ValueError: for no laws or a law other than 1 or 2, a scaled plant, or as
+            :func:`delay_margins` and :func:`corner_costs` do.
+    """
     laws = tuple(laws)
     if not laws or any(law not in (1, 2) for law in laws):
         raise ValueError(f"robustness.laws: accepted 1 and/or 2, got {list(laws)}")
@@ -317,7 +401,17 @@ def margin_text(margin, first, max_delay, n_diverged=0, n_flights=0) -> str:
 
 
 def format_report(report, header="") -> str:
-    """A readable table of :func:`assess` (with ``detail=True``)."""
+    """A readable table of an :func:`assess` report.
+
+    Args:
+        report: the result of :func:`assess`; with ``detail=True`` the margin is said in
+            words (:func:`margin_text`), else only in ms.
+        header: a first line (none if empty).
+
+    Returns:
+        The text: per law the delay margin, then one line per plant (nominal and the
+        corners) with ISE mean, ratio to nominal, diverged count, peak pitch and roll.
+    """
 
     def num(v, fmt):
         return "diverged" if v is None else format(v, fmt)

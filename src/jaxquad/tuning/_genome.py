@@ -17,13 +17,30 @@ LAW_GAINS = {
 
 
 def gains_to_genome(gains: jq.Gains, names) -> jax.Array:
-    """The tuned subset ``names`` of ``gains`` as log-gains, (D,)."""
+    """The tuned subset of a gain set as log-gains.
+
+    Args:
+        gains: scalar :class:`jaxquad.Gains`.
+        names: the tuned fields, in genome order (e.g. ``Job.tune``).
+
+    Returns:
+        The genome log(gains) (D,), D = ``len(names)``, in the gains' dtype.
+    """
     return jnp.log(jnp.stack([jnp.asarray(getattr(gains, n)) for n in names]))
 
 
 def genome_to_gains(genome, names, base: jq.Gains) -> jq.Gains:
-    """Gains with the tuned fields exp(genome) and the rest from ``base``. Works on a
-    (D,) genome or a (P, D) population (leaves then carry the leading P axis)."""
+    """The gains of a genome: the tuned fields exp(genome), the rest from ``base``.
+
+    Args:
+        genome: log-gains (D,), or a population (P, D).
+        names: the tuned fields, in genome order.
+        base: the gains of the untuned fields (scalar leaves).
+
+    Returns:
+        :class:`jaxquad.Gains` in the genome's dtype: scalar leaves for a (D,) genome,
+        leaves with the leading P axis for a population.
+    """
     genome = jnp.asarray(genome)
     values = {n: jnp.exp(genome[..., i]) for i, n in enumerate(names)}
     batch = genome.shape[:-1]

@@ -58,7 +58,58 @@ def waypoint(times: tuple, points: tuple):
 
 @dataclasses.dataclass(frozen=True)
 class Job:
-    """A validated tuning job (see ``tuning/*.toml``)."""
+    """A validated tuning job (see ``tuning/*.toml``), frozen.
+
+    Built by :func:`parse_job` (:func:`load_job`, :func:`find_job`); each field is the
+    job file's key of the same meaning, defaults filled in. Sequences are tuples.
+
+    Attributes:
+        name: the job's name (default the file's stem), no '/'.
+        laws: the laws flown, (1,), (2,) or (1, 2) (``laws = 1, 2 or "both"``).
+        tune: the names of the tuned gains, in genome order (default the laws' gains,
+            :data:`jaxquad.tuning.LAW_GAINS`).
+        seed: the job's seed, >= 0: the training plants' draws and, unless
+            ``search_seed``, the search's.
+        x64: whether the job computes in float64 (:attr:`dtype`).
+        config: the :class:`jaxquad.Config`: the scenario's preset with the [config]
+            fields on top.
+        base_gains: the gains the untuned fields keep ([gains], default the paper's).
+        mean_speeds: the training and held-out mean wind speeds [m/s].
+        train_seeds: the training gust seeds.
+        heldout_seeds: the held-out gust seeds (disjoint from the training seeds).
+        turbulence: the winds' I_h.
+        direction: the winds' direction beta_w [rad].
+        paths: the training path names, flown in this order (path-major batches).
+        heldout_paths: the held-out path names.
+        waypoints: (name, times, points) of each [waypoints.NAME], float tuples ([s], [m]).
+        lower: the lower bound of each tuned gain, in ``tune``'s order.
+        upper: the upper bound of each tuned gain.
+        ga: the :class:`jaxquad._ga.GAParams` ([ga] population and operators).
+        generations: of the search phase (either method), [ga] generations.
+        checkpoint_every: generations / refinement steps between checkpoints.
+        refine_steps: the refinement's most steps.
+        learning_rate: Adam's learning rate on the log-gains.
+        clip_norm: the global-norm clipping of the refinement's gradient.
+        source_hash: sha256 of the job file's bytes: ties a checkpoint to its file.
+        scenario: "paper" (``Config()``) or "flight" (``Config.flight()``).
+        effort_weight: [objective] effort, the weight of the control effort.
+        pitch_limit: [objective] pitch_limit [rad], > 0.
+        pitch_weight: the weight of max(0, peak_pitch - pitch_limit)^2.
+        roll_limit: [objective] roll_limit [rad], > 0.
+        roll_weight: the weight of max(0, peak_roll - roll_limit)^2.
+        saturation_weight: [objective] saturation, the weight of the saturated fraction.
+        mass_scale_range: [randomize] mass_scale (low, high) of the training plants, or
+            None.
+        drag_scale_range: [randomize] drag_scale (low, high), or None.
+        search: [search] method, one of :data:`SEARCHES` ("ga" or "cmaes").
+        search_seed: [search] seed; None: the job's seed.
+        sigma: [search] sigma, CMA-ES's initial step as a fraction of each log-bound
+            width, in (0, 1].
+        backtracks: [refine] backtracks: halvings of a refinement step.
+        heldout_delays: [heldout] delays [s], the job's config.delay first.
+        heldout_plants: [heldout] plants, the job's config.plant first.
+        config_fields: the [config] table's (field, value) pairs, sorted.
+    """
 
     name: str
     laws: tuple
@@ -132,10 +183,16 @@ class Job:
         return jax.enable_x64(self.x64)
 
     def path_config(self, name: str, plant: str | None = None) -> jq.Config:
-        """The job's config (on ``plant``, default its own: :meth:`plant_config`) flying
-        the path ``name`` (a built-in or one of its waypoint paths): the config itself for
-        its own ``config.path`` (path_params included), else the config with that path
-        and no path_params."""
+        """The job's config flying one of its paths.
+
+        Args:
+            name: a built-in path or one of the job's waypoint paths.
+            plant: the plant (default the job's own; :meth:`plant_config`).
+
+        Returns:
+            The config itself for its own ``config.path`` (path_params included), else
+            the config with that path and no path_params.
+        """
         base = self.config if plant is None else self.plant_config(plant)
         if isinstance(base.path, str) and name == base.path:
             return base
@@ -145,9 +202,16 @@ class Job:
         return base.replace(path=name, path_params=())
 
     def plant_config(self, plant: str) -> jq.Config:
-        """The job's config on ``plant``: the config itself for its own plant, else the
-        scenario's preset on that plant with the job's [config] fields on top (the flight
-        preset's side-slip loop belongs to the rigid body, docs/model.md §17)."""
+        """The job's config on a plant.
+
+        Args:
+            plant: one of ``jaxquad._config.PLANTS``.
+
+        Returns:
+            The config itself for its own plant, else the scenario's preset on that plant
+            with the job's [config] fields on top (the flight preset's side-slip loop
+            belongs to the rigid body, docs/model.md §17).
+        """
         if plant == self.config.plant:
             return self.config
         fields = dict(self.config_fields, plant=plant)
@@ -435,8 +499,22 @@ def _search_section(raw) -> dict:
 
 
 def with_search(job: Job, method=None, seed=None) -> Job:
-    """``job`` with its search method and/or search seed replaced (``jaxquad tune --search
-    --search-seed``); the checkpoint records them, so a resume with others is refused."""
+    """A job with its search method and/or search seed replaced.
+
+    What ``jaxquad tune --search --search-seed`` does; the checkpoint records them, so a
+    resume with others is refused.
+
+    Args:
+        job: the job.
+        method: the search method, one of :data:`SEARCHES` (None: keep the job's).
+        seed: the search seed, an integer >= 0 (None: keep the job's).
+
+    Returns:
+        The new :class:`Job` (``source_hash`` unchanged).
+
+    Raises:
+        JobError: for an unknown method or a bad seed.
+    """
     if method is not None and method not in SEARCHES:
         shown = " or ".join(f'"{m}"' for m in SEARCHES)
         raise JobError(f"search.method: accepted {shown}, got {method!r}")
@@ -466,8 +544,20 @@ def _refine_section(raw) -> dict:
 
 
 def parse_job(raw: dict, default_name: str, raw_bytes: bytes = b"") -> Job:
-    """Validate a parsed TOML job; ``raw_bytes`` (the file) gives the job's source hash,
-    which ties a checkpoint to the file that made it."""
+    """Validate a parsed TOML job, section by section.
+
+    Args:
+        raw: the parsed TOML (``tomllib.loads``).
+        default_name: the job's name when ``raw`` has no ``name``.
+        raw_bytes: the file's bytes: they give the job's source hash, which ties a
+            checkpoint to the file that made it.
+
+    Returns:
+        The validated :class:`Job`.
+
+    Raises:
+        JobError: naming the first bad key and what it accepts.
+    """
     _check_keys("", raw)
     for s in ("wind", "ga", "refine", "objective", "randomize", "search", "heldout"):
         _check_keys(s, raw.get(s, {}))
@@ -495,7 +585,18 @@ def _parse_bytes(raw_bytes: bytes, where: str, default_name: str) -> Job:
 
 
 def load_job(path: str) -> Job:
-    """Parse and validate a TOML job file; raises :class:`JobError` naming the key."""
+    """Parse and validate a TOML job file.
+
+    Args:
+        path: the file; its stem is the job's default name.
+
+    Returns:
+        The validated :class:`Job`.
+
+    Raises:
+        JobError: for a file that cannot be read or is not valid TOML, or naming the
+            first bad key.
+    """
     try:
         with open(path, "rb") as fh:
             raw_bytes = fh.read()
@@ -505,7 +606,12 @@ def load_job(path: str) -> Job:
 
 
 def bundled_jobs() -> tuple[str, ...]:
-    """Names of the jobs installed with the package (``jaxquad tune NAME``)."""
+    """The jobs installed with the package (``jaxquad tune NAME``).
+
+    Returns:
+        Their names, sorted (the ``*.toml`` files of the package data ``jaxquad.jobs``,
+        without the suffix).
+    """
     folder = resources.files("jaxquad.jobs")
     return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
 
@@ -529,10 +635,22 @@ def _raw_bytes(spec: str) -> tuple[bytes, str, str]:
 
 
 def with_overrides(spec: str, name: str, overrides: dict) -> Job:
-    """The job ``spec`` names with some keys replaced (``{"ga.population": 32,
-    "wind.train_seeds": "0-7"}``: dotted keys into its tables) and renamed ``name``: a
-    variant for a study, validated like a file (its source hash is that of the job's bytes
-    and the overrides, so its checkpoints are its own)."""
+    """A variant of a job for a study: some keys replaced, renamed, validated like a file.
+
+    Args:
+        spec: a job file or a bundled job's name.
+        name: the variant's name.
+        overrides: {dotted key: value} into the job's tables, e.g. ``{"ga.population":
+            32, "wind.train_seeds": "0-7"}``.
+
+    Returns:
+        The validated :class:`Job`; its source hash is that of the job's bytes and the
+        overrides, so its checkpoints are its own.
+
+    Raises:
+        JobError: for an unknown ``spec``, an override through a key that is not a table,
+            or a bad value.
+    """
     raw_bytes, where, _ = _raw_bytes(spec)
     raw = tomllib.loads(raw_bytes.decode())
     for key, value in overrides.items():
@@ -549,7 +667,19 @@ def with_overrides(spec: str, name: str, overrides: dict) -> Job:
 
 
 def find_job(spec: str) -> Job:
-    """The job ``spec`` names: an existing file, else a bundled job (``paper``, ...)."""
+    """The job a command line names: an existing file, else a bundled job.
+
+    Args:
+        spec: a path to a TOML job file, or a bundled job's name (``paper``, ...,
+            :func:`bundled_jobs`).
+
+    Returns:
+        The validated :class:`Job`.
+
+    Raises:
+        JobError: when ``spec`` is neither a file nor a bundled job (the message lists
+            the bundled ones), or as :func:`load_job` does.
+    """
     if os.path.isfile(spec):
         return load_job(spec)
     names = bundled_jobs()

@@ -37,11 +37,20 @@ _PLANT_STREAM = 0x504C414E  # "PLAN"
 
 
 def plant_draws(job: Job, n_flights: int, dtype=None):
-    """The training plants' scale factors: (mass_scale, drag_scale), each (n_flights,)
-    drawn uniformly from the job's ranges with a key from the job's seed (the same
-    draws every call: common random numbers); a factor the job does not randomise is
-    all ones; in ``dtype``, default the job's (``Job.dtype``). None when the job
-    randomises nothing."""
+    """The training plants' scale factors ([randomize], docs/model.md §15).
+
+    Drawn uniformly from the job's ranges with a key from the job's seed: the same draws
+    every call (common random numbers).
+
+    Args:
+        job: the job.
+        n_flights: the number of draws (training paths x winds, path-major).
+        dtype: the draws' dtype (default the job's, ``Job.dtype``).
+
+    Returns:
+        (mass_scale, drag_scale), each (n_flights,); a factor the job does not randomise
+        is all ones. None when the job randomises nothing.
+    """
     if job.mass_scale_range is None and job.drag_scale_range is None:
         return None
     dtype = job.dtype if dtype is None else dtype
@@ -58,10 +67,20 @@ def plant_draws(job: Job, n_flights: int, dtype=None):
 
 
 def flight_cost(costs: jq.Costs, job: Job):
-    """Per-flight cost: ISE + effort x effort + saturation x the fraction of saturated
-    steps + pitch_weight x max(0, peak_pitch - pitch_limit)^2 + roll_weight x max(0,
-    peak_roll - roll_limit)^2, the penalty alone (``costs.ise``) for a diverged flight.
-    With every weight 0 it is ``costs.ise`` itself (the paper's objective, bit for bit)."""
+    """The per-flight cost the objective averages (docs/model.md §19).
+
+    ISE + effort x effort + saturation x the fraction of saturated steps + pitch_weight x
+    max(0, peak_pitch - pitch_limit)^2 + roll_weight x max(0, peak_roll - roll_limit)^2;
+    the penalty alone (``costs.ise``) for a diverged flight.
+
+    Args:
+        costs: :class:`jaxquad.Costs` of any batch shape.
+        job: the job, whose [objective] weights and limits apply.
+
+    Returns:
+        The cost [m^2 for the ISE term], shaped like ``costs.ise``; with every weight 0
+        it is ``costs.ise`` itself (the paper's objective, bit for bit).
+    """
     extra = None
     if job.effort_weight:
         extra = job.effort_weight * costs.effort
@@ -119,12 +138,23 @@ def in_precision(job: Job, fn):
 
 
 def make_objective(job: Job, seeds=None):
-    """J(genome) for a (D,) genome and the population version (P, D) -> ((P,), diverged
-    fraction), both jit-compiled and run in the job's precision (``Job.precision``; pass
-    genomes of ``job.dtype``). Common random numbers: one wind batch, flown on every
-    training path, and, for a randomised job, one plant per flight (:func:`plant_draws`,
-    :func:`training_runs`). Every (path, law) flies as many flights, so the mean of their
-    means is the mean over all flights."""
+    """The job's objective J(genome): the single and the population version.
+
+    Common random numbers: one wind batch, flown on every training path, and, for a
+    randomised job, one plant per flight (:func:`plant_draws`, :func:`training_runs`).
+    Every (path, law) flies as many flights, so the mean of their means is the mean over
+    all flights.
+
+    Args:
+        job: the job.
+        seeds: the gust seeds of the wind batch (default ``job.train_seeds``).
+
+    Returns:
+        (single, population): ``single(genome)`` maps a (D,) genome to J, a scalar;
+        ``population(genomes)`` maps (P, D) to ((P,) J, the fraction of flights that
+        diverged). Both are jit-compiled and run in the job's precision
+        (``Job.precision``; pass genomes of ``job.dtype``); ``single`` is differentiable.
+    """
     with job.precision():
         return _make_objective(job, job.train_seeds if seeds is None else seeds)
 
@@ -190,7 +220,15 @@ def paper_objective(job: Job, population) -> dict:
 
 def objective_settings(job: Job) -> dict:
     """The job's paths, objective and plant randomisation, JSON-able (for summary.json).
-    ``train_flights``: flights per law (training paths x winds), one plant draw each."""
+
+    Args:
+        job: the job.
+
+    Returns:
+        {"scenario", "train_paths", "heldout_paths", "waypoints", "train_flights",
+        "objective", "randomize"}; ``train_flights``: flights per law (training paths x
+        winds), one plant draw each; ``randomize`` lists the draws themselves.
+    """
     n_flights = len(job.paths) * n_train_winds(job)
     draws = plant_draws(job, n_flights)
     return {

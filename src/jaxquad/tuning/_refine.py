@@ -23,8 +23,14 @@ import optax
 
 
 class RefineState(NamedTuple):
-    """The refinement's carry (a pytree): the kept iterate, its objective, Adam's state
-    and the steps taken."""
+    """The refinement's carry (a pytree), from :func:`init` and :func:`step`.
+
+    Attributes:
+        params: the kept iterate (D,), log-gains.
+        objective: J(params), a scalar.
+        opt_state: the optax state of clip_by_global_norm + adam.
+        step: the steps taken, a scalar int32.
+    """
 
     params: jax.Array  # (D,) log-gains, the kept iterate
     objective: jax.Array  # () J(params)

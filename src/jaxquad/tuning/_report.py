@@ -109,7 +109,19 @@ def _heldout_lines(heldout) -> list[str]:
 
 
 def report(out) -> str:
-    """The tuned gains, objective and held-out table of the job outputs in ``out``."""
+    """The report ``jaxquad tune`` prints, read back from a job folder.
+
+    Args:
+        out: the job folder (best_gains.json, heldout.json and summary.json).
+
+    Returns:
+        The text: the tuned gains beside the paper's, the objective J, and the held-out
+        tables of tuned vs paper gains per law and mean wind speed, one block per
+        held-out path.
+
+    Raises:
+        ValueError: for a missing or unreadable file (``jaxquad._io.read_json``).
+    """
     gains = read_json(os.path.join(out, "best_gains.json"), "tuned gains")
     heldout = read_json(os.path.join(out, "heldout.json"), "held-out table")
     summary = read_json(os.path.join(out, "summary.json"), "tuning summary")

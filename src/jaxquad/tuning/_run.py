@@ -53,16 +53,27 @@ class RunContext:
 
 
 def run_job(job: Job, out: str, resume: bool = False, log=None) -> dict:
-    """Run (or, with ``resume``, continue) ``job`` in folder ``out``; returns its summary.
+    """Run (or, with ``resume``, continue) a tuning job: search, refine, held-out.
 
-    ``log``: the stream for notes and progress (default: ``sys.stderr`` at call time).
-    While it runs the folder is locked (``out/.lock``); a damaged checkpoint, a busy folder
-    or a checkpoint of another job file is a :class:`JobError`, raised before any file of
-    ``out`` changes.
+    While it runs the folder is locked (``out/.lock``). The job runs in its own dtype
+    (``job.dtype``: float32 unless ``x64 = true``), inside ``job.precision()``, a scoped
+    ``jax.enable_x64``: the process's default does not change what the job computes, and
+    the global flag is left as it is. A killed job resumed gives bitwise the results of
+    an uninterrupted run.
 
-    The job runs in its own dtype (``job.dtype``: float32 unless ``x64 = true``), inside
-    ``job.precision()``, a scoped ``jax.enable_x64``: the process's default does not
-    change what the job computes, and the global flag is left as it is."""
+    Args:
+        job: the job.
+        out: the job folder (created if missing): checkpoint and output files.
+        resume: continue from the folder's checkpoint (start afresh when there is none).
+        log: the stream for notes and progress (default: ``sys.stderr`` at call time).
+
+    Returns:
+        The run's summary, as written to ``out/summary.json``.
+
+    Raises:
+        JobError: for a damaged checkpoint, a busy folder or a checkpoint of another job
+            file or search, raised before any file of ``out`` changes.
+    """
     log = log if isinstance(log, Log) else Log(log)
     with job.precision(), job_lock(out, job.name, log):
         ctx = _context(job, out, log, job.dtype)

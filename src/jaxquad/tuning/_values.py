@@ -12,8 +12,11 @@ SEED_FORMS = "list of integers or a range like '0-15'"
 
 
 class JobError(ValueError):
-    """A bad job (file, key or value), a damaged checkpoint or a busy folder: the message
-    names the key or file and what is accepted."""
+    """A bad job (file, key or value), a damaged checkpoint or a busy folder.
+
+    A ``ValueError`` whose message names the key or file and what is accepted; the
+    ``jaxquad`` command prints it as one line and exits with status 2.
+    """
 
 
 def _num(key, v, lo=None, hi=None, integer=False, open_lo=False):
