@@ -60,12 +60,29 @@ def _flag(field: str) -> str:
     return "--" + field.replace("_", "-")
 
 
-def add_batch_flags(p) -> None:
-    """The wind batch of evaluate and robustness: laws, mean speeds x gust seeds, I_h."""
+def add_batch_command(sub, name: str, run, json_help: str, **parser_kw):
+    """A command that flies a gain set over a wind batch (evaluate, robustness): its
+    parser with the batch flags (laws, mean speeds x gust seeds, I_h), ``--json``
+    (``json_help``) and the scenario flags; ``run(args)`` runs it."""
+    p = sub.add_parser(name, **parser_kw)
     p.add_argument("--law", choices=tuple(LAWS), default="both", help="1, 2 or both")
     p.add_argument("--wind-speeds", default="0,1,5,10", help="comma-separated mean speeds [m/s]")
     p.add_argument("--seeds", default="0-15", help="gust seeds, e.g. 0-15 or 0,3,7")
     p.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
+    p.add_argument("--json", action="store_true", help=json_help)
+    add_scenario_flags(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def batch_inputs(args, nonnegative_speeds: bool = False) -> tuple:
+    """(speeds, seeds, config, gains) of a batch command's flags, checked in that order;
+    ``nonnegative_speeds``: a negative ``--wind-speeds`` is a usage error of its own."""
+    speeds = parse_list(args.wind_speeds, "wind-speeds")
+    if nonnegative_speeds and min(speeds) < 0:
+        raise UsageError(f"--wind-speeds: speeds must be >= 0 m/s, got {min(speeds):g}")
+    seeds = parse_seeds(args.seeds)
+    return speeds, seeds, config_from(args), load_gains(args.gains, args.gain)
 
 
 def add_scenario_flags(p, gains=True, path=True) -> None:

@@ -4,32 +4,20 @@ from __future__ import annotations
 
 import json
 
-from jaxquad.cli._common import (
-    LAWS,
-    add_batch_flags,
-    add_scenario_flags,
-    config_from,
-    load_gains,
-    parse_list,
-    parse_seeds,
-)
+from jaxquad.cli._common import LAWS, add_batch_command, batch_inputs
 
 
 def register(sub) -> None:
-    e = sub.add_parser("evaluate", help="evaluate a gain set on a wind batch")
-    add_batch_flags(e)
-    e.add_argument("--json", action="store_true", help="print one JSON list of rows")
-    add_scenario_flags(e)
-    e.set_defaults(func=run)
+    add_batch_command(
+        sub, "evaluate", run, "print one JSON list of rows",
+        help="evaluate a gain set on a wind batch",
+    )  # fmt: skip
 
 
 def run(args) -> None:
     from jaxquad._summary import evaluate_table, format_rows
 
-    speeds = parse_list(args.wind_speeds, "wind-speeds")
-    seeds = parse_seeds(args.seeds)
-    cfg = config_from(args)
-    gains = load_gains(args.gains, args.gain)
+    speeds, seeds, cfg, gains = batch_inputs(args)
     rows = evaluate_table(
         gains, cfg, LAWS[args.law], speeds, seeds, args.turbulence, args.wind_direction
     )
