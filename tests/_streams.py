@@ -3,7 +3,8 @@
 
 class KillAt:
     """A log stream that raises KeyboardInterrupt (a simulated kill) on the first line
-    holding every one of ``parts``; the job then stops between two checkpoints."""
+    holding every one of ``parts`` (with no parts: the first line); the job then stops
+    between two checkpoints."""
 
     def __init__(self, *parts):
         self.parts, self.lines = parts, []

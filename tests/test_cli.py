@@ -3,10 +3,9 @@ the persistent compilation cache can be turned off."""
 
 import json
 import os
-import subprocess
-import sys
 
 import pytest
+from _cli import assert_usage_error, one_line, run_cli
 
 import jaxquad as jq
 from jaxquad.cli import main as cli_main
@@ -14,18 +13,11 @@ from jaxquad.cli import main as cli_main
 PAPER = jq.Gains.paper().to_dict()
 
 
-def _cli(*args, timeout=180, env=None):
-    return subprocess.run(
-        [sys.executable, "-m", "jaxquad.cli", *args], capture_output=True, text=True,
-        timeout=timeout, env=env,
-    )  # fmt: skip
-
-
 @pytest.mark.slow
 def test_simulate_json_equals_rollout(tmp_path):
     gains_file = tmp_path / "g.json"
     gains_file.write_text(json.dumps({**PAPER, "lam": 20.0, "k_v": 6.0}))
-    out = _cli(
+    out = run_cli(
         "simulate", "--json", "--x64", "--duration", "2", "--dt", "0.01", "--wind-speed", "5",
         "--seed", "3", "--gains", str(gains_file), "--gain", "k_q=2.5", "--plot",
         str(tmp_path / "f.png"),
@@ -43,14 +35,14 @@ def test_simulate_json_equals_rollout(tmp_path):
 
 
 def test_simulate_human_summary():
-    out = _cli("simulate", "--duration", "1", "--dt", "0.01", "--law", "2", "--gain", "mu_v=5")
+    out = run_cli("simulate", "--duration", "1", "--dt", "0.01", "--law", "2", "--gain", "mu_v=5")
     assert out.returncode == 0, out.stderr
     assert "law 2" in out.stdout and "ISE" in out.stdout
 
 
 @pytest.mark.slow
 def test_evaluate_json_rows():
-    out = _cli(
+    out = run_cli(
         "evaluate", "--json", "--x64", "--law", "both", "--wind-speeds", "0,5", "--seeds", "0-2",
         "--duration", "1", "--dt", "0.01",
     )  # fmt: skip
@@ -98,9 +90,8 @@ def test_bad_input_one_line_exit_2(args, needle, capsys):
     """In-process (fast); the subprocess test below checks the real exit status. Every
     message has the one prefix ``jaxquad:``."""
     assert cli_main(args) == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], lines
-    assert lines[0].startswith("jaxquad: "), lines
+    line = one_line(capsys.readouterr().err, needle)
+    assert line.startswith("jaxquad: "), line
 
 
 def test_gains_file_must_name_all_six(tmp_path, capsys):
@@ -167,18 +158,15 @@ def test_compile_cache_can_be_turned_off(tmp_path):
     JAXQUAD_COMPILE_CACHE=0 writes nothing there and the command still works."""
     base = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_", "JAXQUAD_"))}
     args = ("simulate", "--json", "--duration", "1", "--dt", "0.01")
-    on = _cli(*args, env={**base, "XDG_CACHE_HOME": str(tmp_path / "on")})
+    on = run_cli(*args, env={**base, "XDG_CACHE_HOME": str(tmp_path / "on")})
     assert on.returncode == 0, on.stderr
     assert any((tmp_path / "on" / "jaxquad" / "jax-compilation").iterdir())
     off_env = {**base, "XDG_CACHE_HOME": str(tmp_path / "off"), "JAXQUAD_COMPILE_CACHE": "0"}
-    off = _cli(*args, env=off_env)
+    off = run_cli(*args, env=off_env)
     assert off.returncode == 0, off.stderr
     assert not (tmp_path / "off").exists()
     assert json.loads(off.stdout)["ise"] == json.loads(on.stdout)["ise"]
 
 
 def test_bad_input_exit_status_in_a_subprocess():
-    out = _cli("simulate", "--gain", "lam=-1")
-    assert out.returncode == 2
-    assert out.stderr.strip().count("\n") == 0 and "gains.lam" in out.stderr
-    assert "Traceback" not in out.stderr
+    assert_usage_error(run_cli("simulate", "--gain", "lam=-1"), "gains.lam")

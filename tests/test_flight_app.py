@@ -5,12 +5,12 @@ Short horizons (1 s at dt = 0.01) and tiny batches keep this file quick."""
 
 import json
 import os
-import subprocess
-import sys
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _cli import assert_usage_error, one_line, run_cli
+from _jobs import TINY_WIND, make_job, tiny_config
 
 import jaxquad as jq
 from jaxquad import cli, tuning
@@ -20,25 +20,7 @@ from jaxquad.cli._common import config_from
 FLIGHT_TOML = os.path.join(os.path.dirname(__file__), "..", "tuning", "flight.toml")
 
 # A tiny flight job: law 1 only (one compile), 1 s at dt = 0.01 (delay 0.02 = 2 steps).
-TINY = """
-name = "tiny"
-laws = 1
-seed = 3
-scenario = "flight"
-[config]
-duration = 1.0
-dt = 0.01
-[wind]
-mean_speeds = [0.0, 5.0]
-train_seeds = [0, 1]
-heldout_seeds = [50]
-"""
-
-
-def _job(tmp_path, text, name="job.toml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return tuning.load_job(str(p))
+TINY = '\nname = "tiny"\nlaws = 1\nseed = 3\nscenario = "flight"\n' + tiny_config() + TINY_WIND
 
 
 # --------------------------------------------------------------------------- job files
@@ -91,17 +73,17 @@ def _job(tmp_path, text, name="job.toml"):
 )
 def test_flight_job_validation(tmp_path, text, match):
     with pytest.raises(tuning.JobError, match=match):
-        _job(tmp_path, text)
+        make_job(tmp_path, text)
 
 
 def test_flight_job_parses_scenario_objective_and_ranges(tmp_path):
-    plain = _job(tmp_path, "[config]\nduration = 1.0\ndt = 0.01\n")
+    plain = make_job(tmp_path, "[config]\nduration = 1.0\ndt = 0.01\n")
     assert plain.scenario == "paper" and plain.config == jq.Config(duration=1.0, dt=0.01)
     assert (plain.effort_weight, plain.pitch_limit, plain.pitch_weight) == (0.0, 0.6, 0.0)
     assert plain.mass_scale_range is None and plain.drag_scale_range is None
     assert tuning.plant_draws(plain, 4) is None
 
-    job = _job(
+    job = make_job(
         tmp_path,
         TINY + "[objective]\neffort = 0.5\npitch_limit = 0.4\npitch_weight = 7\n"
         "[randomize]\nmass_scale = [0.9, 1.1]\ndrag_scale = [1, 1]\n",
@@ -120,7 +102,7 @@ def test_flight_job_parses_scenario_objective_and_ranges(tmp_path):
     assert len(s["randomize"]["train_mass_scale"]) == 4
     json.dumps(s)  # JSON-able for summary.json
     # the flight config may override the preset
-    over = _job(tmp_path, TINY.replace("dt = 0.01\n", "dt = 0.01\ndelay = 0.03\n"))
+    over = make_job(tmp_path, TINY.replace("dt = 0.01\n", "dt = 0.01\ndelay = 0.03\n"))
     assert over.config == jq.Config.flight(duration=1.0, dt=0.01, delay=0.03)
 
 
@@ -160,16 +142,16 @@ def _costs(**kw):
 
 
 def test_flight_cost_terms_and_diverged_penalty_alone(tmp_path):
-    job = _job(
+    job = make_job(
         tmp_path, TINY + "[objective]\neffort = 0.25\npitch_limit = 0.5\npitch_weight = 10\n"
     )
     got = np.asarray(tuning.flight_cost(_costs(), job))
     # flight 0 under the limit, flight 1 over it by 0.4, flight 2 diverged: penalty alone
     np.testing.assert_allclose(got, [1.0 + 0.5, 2.0 + 1.0 + 10 * 0.4**2, 1e3], rtol=1e-14)
-    plain = _job(tmp_path, TINY)
+    plain = make_job(tmp_path, TINY)
     c = _costs()
     assert tuning.flight_cost(c, plain) is c.ise  # weights 0: the paper's objective itself
-    rolled = _job(tmp_path, TINY + "[objective]\nroll_limit = 0.5\nroll_weight = 100\n")
+    rolled = make_job(tmp_path, TINY + "[objective]\nroll_limit = 0.5\nroll_weight = 100\n")
     got = tuning.flight_cost(_costs(peak_roll=jnp.asarray([0.7, 0.2, 1.4])), rolled)
     # flight 0 over the roll limit by 0.2, flight 1 under it, flight 2 diverged
     np.testing.assert_allclose(np.asarray(got), [1.0 + 100 * 0.2**2, 2.0, 1e3], rtol=1e-14)
@@ -177,7 +159,7 @@ def test_flight_cost_terms_and_diverged_penalty_alone(tmp_path):
 
 @pytest.mark.slow
 def test_objective_equals_hand_computation_from_evaluate(tmp_path):
-    job = _job(
+    job = make_job(
         tmp_path,
         TINY.replace("laws = 1", 'x64 = true\nlaws = "both"')
         + "[objective]\neffort = 0.3\npitch_limit = 0.01\npitch_weight = 20\n",
@@ -205,17 +187,17 @@ def test_objective_equals_hand_computation_from_evaluate(tmp_path):
 @pytest.mark.slow
 def test_randomised_plants_deterministic_in_range_and_used(tmp_path):
     text = "x64 = true\n" + TINY + "[randomize]\nmass_scale = [0.8, 1.2]\ndrag_scale = [0.6, 1.6]\n"
-    job = _job(tmp_path, text)
+    job = make_job(tmp_path, text)
     ms, ds = tuning.plant_draws(job, 4)
-    ms2, ds2 = tuning.plant_draws(_job(tmp_path, text, "again.toml"), 4)
+    ms2, ds2 = tuning.plant_draws(make_job(tmp_path, text, "again.toml"), 4)
     np.testing.assert_array_equal(ms, ms2)
     np.testing.assert_array_equal(ds, ds2)
     assert ms.shape == ds.shape == (4,)
     assert np.all((0.8 <= ms) & (ms <= 1.2)) and np.all((0.6 <= ds) & (ds <= 1.6))
     assert np.unique(np.asarray(ms)).size == 4 and not np.allclose(ms, ds)
-    other, _ = tuning.plant_draws(_job(tmp_path, text.replace("seed = 3", "seed = 4")), 4)
+    other, _ = tuning.plant_draws(make_job(tmp_path, text.replace("seed = 3", "seed = 4")), 4)
     assert not np.allclose(ms, other)
-    only_mass = _job(tmp_path, "x64 = true\n" + TINY + "[randomize]\nmass_scale = [0.8, 1.2]\n")
+    only_mass = make_job(tmp_path, "x64 = true\n" + TINY + "[randomize]\nmass_scale = [0.8, 1.2]\n")
     ms3, ds3 = tuning.plant_draws(only_mass, 4)
     np.testing.assert_array_equal(ms3, ms)  # the same stream per factor
     np.testing.assert_array_equal(ds3, np.ones(4))
@@ -287,19 +269,12 @@ def test_cli_scenario_builds_the_preset_and_flags_override_it():
 )
 def test_bad_flight_flags_one_line_exit_2(args, needle, capsys):
     assert cli.main(args) == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0], lines
+    one_line(capsys.readouterr().err, needle)
 
 
 def test_bad_flight_flag_exit_status_in_a_subprocess():
-    out = subprocess.run(
-        [sys.executable, "-m", "jaxquad.cli", "simulate", "--scenario", "flight", "--delay",
-         "0.0123"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert out.returncode == 2
-    assert out.stderr.strip().count("\n") == 0 and "config.delay" in out.stderr
-    assert "Traceback" not in out.stderr
+    out = run_cli("simulate", "--scenario", "flight", "--delay", "0.0123", timeout=120)
+    assert_usage_error(out, "config.delay")
 
 
 def test_simulate_reports_pitch_saturation_effort(capsys):

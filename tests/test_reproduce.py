@@ -114,6 +114,17 @@ def test_rows_have_the_required_keys(quick):
     assert len(keys) == len(set(keys))
 
 
+def _row(rows, variant, gains, law, w, turb):
+    """The one row of ``rows`` with these keys (asserted to be exactly one)."""
+    (row,) = [
+        r
+        for r in rows
+        if (r["variant"], r["gains"], r["law"], r["wind_speed"], r["turbulence"])
+        == (variant, gains, law, w, turb)
+    ]
+    return row
+
+
 def _strong(values):
     return jq.Gains(*(jnp.asarray(float(v), jnp.float64) for v in values))
 
@@ -153,12 +164,7 @@ def test_table_equals_direct_evaluate(quick, variant, config_kw, law, gains):
         ise = np.asarray(costs.ise)[lo : lo + len(speeds) * len(sd)].reshape(len(speeds), -1)
         div = np.asarray(costs.diverged)[lo : lo + len(speeds) * len(sd)].reshape(len(speeds), -1)
         for i, w in enumerate(speeds):
-            (row,) = [
-                r
-                for r in rows
-                if (r["variant"], r["gains"], r["law"], r["wind_speed"], r["turbulence"])
-                == (variant, gains, law, w, turb)
-            ]
+            row = _row(rows, variant, gains, law, w, turb)
             assert row["n_seeds"] == len(sd)
             assert row["n_diverged"] == int(div[i].sum())
             ok = ise[i][~div[i]]
@@ -170,13 +176,7 @@ def test_table_equals_direct_evaluate(quick, variant, config_kw, law, gains):
 
 
 def _flight_row(rows, gains, law, w, turb, variant=flight.VARIANT):
-    (row,) = [
-        r
-        for r in rows
-        if (r["variant"], r["gains"], r["law"], r["wind_speed"], r["turbulence"])
-        == (variant, gains, law, w, turb)
-    ]
-    return row
+    return _row(rows, variant, gains, law, w, turb)
 
 
 @pytest.mark.slow

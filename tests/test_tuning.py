@@ -14,6 +14,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from _cli import assert_usage_error, run_cli
+from _jobs import TINY_WIND, make_job, tiny_config, write_job
+from _streams import KillAt
 
 import jaxquad as jq
 from jaxquad import tuning
@@ -103,12 +106,6 @@ def test_population_objective_matches_single():
     assert 0.0 <= float(div) <= 1.0
 
 
-def _write(tmp_path, text, name="job.toml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return str(p)
-
-
 # --------------------------------------------------------------------------- job files
 
 
@@ -148,24 +145,18 @@ def _write(tmp_path, text, name="job.toml"):
 )
 def test_job_validation(tmp_path, text, match):
     with pytest.raises(tuning.JobError, match=match):
-        tuning.load_job(_write(tmp_path, text))
+        make_job(tmp_path, text)
 
 
 def test_seed_ranges_parse_like_lists(tmp_path):
-    job = tuning.load_job(_write(tmp_path, "[wind]\ntrain_seeds = '0-2, 7'\nheldout_seeds = '9'\n"))
+    job = make_job(tmp_path, "[wind]\ntrain_seeds = '0-2, 7'\nheldout_seeds = '9'\n")
     assert job.train_seeds == (0, 1, 2, 7) and job.heldout_seeds == (9,)
 
 
 def test_job_validation_cli_one_line_exit_2(tmp_path):
-    path = _write(tmp_path, "[config]\nwingspan = 1.0\n")
-    out = subprocess.run(
-        [sys.executable, "-m", "jaxquad.cli", "tune", path, "--out", str(tmp_path / "o")],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert out.returncode == 2
-    lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and "config.wingspan: unknown key" in lines[0]
-    assert "Traceback" not in out.stderr
+    path = write_job(tmp_path, "[config]\nwingspan = 1.0\n")
+    out = run_cli("tune", path, "--out", str(tmp_path / "o"), timeout=120)
+    assert_usage_error(out, "config.wingspan: unknown key")
 
 
 def test_every_bundled_job_is_valid_and_is_the_repository_file():
@@ -181,7 +172,7 @@ def test_every_bundled_job_is_valid_and_is_the_repository_file():
 
 def test_find_job_path_first_then_name_else_error_listing_names(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    _write(tmp_path, 'name = "mine"\n', "smoke")  # a file called smoke wins over the job
+    write_job(tmp_path, 'name = "mine"\n', "smoke")  # a file called smoke wins over the job
     assert tuning.find_job("smoke").name == "mine"
     assert tuning.find_job(SMOKE).name == "smoke"
     with pytest.raises(tuning.JobError, match=r"^job: 'nosuch' is neither a file nor a bundled"):
@@ -215,30 +206,24 @@ def test_tune_help_shows_defaults_and_bundled_names(capsys):
 
 # --------------------------------------------------------------------------- checkpoint
 
-TINY = """
-name = "tiny"
-laws = 1
-seed = 5
-[config]
-duration = 1.0
-dt = 0.01
-[wind]
-mean_speeds = [0.0, 5.0]
-train_seeds = [0, 1]
-heldout_seeds = [50]
-[ga]
+TINY = (
+    '\nname = "tiny"\nlaws = 1\nseed = 5\n'
+    + tiny_config()
+    + TINY_WIND
+    + """[ga]
 population = 12
 generations = 2
 checkpoint_every = 1
 [refine]
 steps = 2
 """
+)
 
 
 def _job_and_folder(tmp_path, text=TINY):
     """A job file and an existing output folder for it."""
     (tmp_path / "out").mkdir()
-    return _write(tmp_path, text), tmp_path / "out"
+    return write_job(tmp_path, text), tmp_path / "out"
 
 
 def _ga_state(job):
@@ -253,7 +238,7 @@ def _refine_state(x):
 
 
 def test_checkpoint_saves_every_leaf_under_its_name_and_restores_it(tmp_path):
-    job = tuning.load_job(_write(tmp_path, TINY))
+    job = make_job(tmp_path, TINY)
     state = _ga_state(job)
     refine = _refine_state(state.best_x)
     meta = {"source_hash": "h", "phase": "refine", "history": [], "refine": [{"step": 0}]}
@@ -278,7 +263,7 @@ def _folder(path):
 
 @pytest.mark.parametrize("damage", ["truncated", "empty", "garbage", "flipped byte", "no arrays"])
 def test_damaged_checkpoint_with_resume_one_line_exit_2_nothing_touched(tmp_path, capsys, damage):
-    job_file = _write(tmp_path, TINY)
+    job_file = write_job(tmp_path, TINY)
     out = tmp_path / "out"
     job = tuning.load_job(job_file)
     meta = {"source_hash": job.source_hash, "phase": "ga", "history": [], "refine": []}
@@ -305,7 +290,7 @@ def test_damaged_checkpoint_with_resume_one_line_exit_2_nothing_touched(tmp_path
 
 
 def test_checkpoint_of_another_job_file_is_refused(tmp_path, capsys):
-    job_file = _write(tmp_path, TINY)
+    job_file = write_job(tmp_path, TINY)
     job = tuning.load_job(job_file)
     meta = {"source_hash": "another", "phase": "ga", "history": [], "refine": []}
     _checkpoint.save_checkpoint(str(tmp_path / "out"), meta, _ga_state(job))
@@ -342,26 +327,15 @@ def test_stale_lock_taken_over_with_a_note_and_removed_on_error(tmp_path, capsys
     assert not (out / ".lock").exists()
 
 
-class _Interrupting:
-    def write(self, text):
-        raise KeyboardInterrupt
-
-    def flush(self):
-        pass
-
-    def isatty(self):
-        return False
-
-
 def test_lock_holds_pid_and_job_and_goes_on_keyboard_interrupt(tmp_path):
     out = str(tmp_path / "out")
     with _lock.job_lock(out, "tiny", _log.Log()):
         info = json.loads(open(os.path.join(out, ".lock")).read())
         assert info == {"pid": os.getpid(), "job": "tiny"}
     assert os.listdir(out) == []
-    job = tuning.load_job(_write(tmp_path, TINY))
+    job = make_job(tmp_path, TINY)
     with pytest.raises(KeyboardInterrupt):  # the first note ("starting afresh") interrupts
-        tuning.run_job(job, out, resume=True, log=_Interrupting())
+        tuning.run_job(job, out, resume=True, log=KillAt())
     assert os.listdir(out) == []
 
 
@@ -378,7 +352,7 @@ def test_log_stream_is_stderr_at_call_time(monkeypatch):
 
 
 def test_paper_objective_says_when_it_is_made_of_the_penalty(tmp_path):
-    job = tuning.load_job(_write(tmp_path, TINY))
+    job = make_job(tmp_path, TINY)
     got = _objective.paper_objective(job, lambda p: (np.full(len(p), 5000.5), 0.5))
     assert got["objective_paper"] == 5000.5 and got["objective_paper_diverged"] == 0.5
     assert "diverge on 50% of the training flights" in got["objective_paper_note"]
@@ -386,7 +360,7 @@ def test_paper_objective_says_when_it_is_made_of_the_penalty(tmp_path):
     assert got["objective_paper_note"].endswith("so 5000 of this J = 5000.5 is penalty")
     clean = _objective.paper_objective(job, lambda p: (np.full(len(p), 0.01), 0.0))
     assert clean["objective_paper_note"] is None and clean["objective_paper"] == 0.01
-    other = tuning.load_job(_write(tmp_path, TINY + "[gains]\nmu_v = 2.0\n", "other.toml"))
+    other = make_job(tmp_path, TINY + "[gains]\nmu_v = 2.0\n", "other.toml")
     assert _objective.paper_objective(other, None)["objective_paper"] is None
 
 
@@ -498,7 +472,7 @@ def test_float32_job_flies_float32_in_an_x64_process(tmp_path):
     """x64 = false (the default) pins float32 although conftest turns x64 on: every array
     the job keeps is float32, and its J is a float32 evaluation of its gains."""
     assert jax.config.jax_enable_x64 and jnp.result_type(float) == np.float64
-    job = tuning.load_job(_write(tmp_path, TINY))
+    job = make_job(tmp_path, TINY)
     assert not job.x64 and job.dtype == np.float32
     out = str(tmp_path / "out")
     summary = tuning.run_job(job, out, log=io.StringIO())
@@ -542,7 +516,7 @@ def test_x64_job_flies_float64_in_a_float32_process(tmp_path):
     """x64 = true runs in float64 although the process has x64 off, in a scoped
     jax.enable_x64 that leaves the process's flag as it was."""
     text = "x64 = true\n" + TINY.replace("generations = 2", "generations = 1")
-    job = tuning.load_job(_write(tmp_path, text.replace("steps = 2", "steps = 1")))
+    job = make_job(tmp_path, text.replace("steps = 2", "steps = 1"))
     assert job.dtype == np.float64
     out = str(tmp_path / "out")
     with jax.enable_x64(False):
@@ -619,7 +593,7 @@ def _phase(out):
 
 @pytest.mark.slow
 def test_kill_and_resume_is_bitwise_identical(tmp_path):
-    job = _write(tmp_path, KILL_JOB)
+    job = write_job(tmp_path, KILL_JOB)
     ref_out, out = str(tmp_path / "ref"), str(tmp_path / "killed")
     ref = _tune(job, ref_out)
     assert ref.wait(timeout=300) == 0, ref.stderr.read()

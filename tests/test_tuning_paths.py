@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _jobs import TINY_WIND, make_job, tiny_config, write_job
 from _streams import KillAt
 
 import jaxquad as jq
@@ -25,16 +26,7 @@ from jaxquad.cli import tune as tune_cli
 CITY_TIMES = [0.0, 0.25, 0.5, 1.0]
 CITY_POINTS = [[0.0, 0.0, 1.0], [0.25, 0.05, 1.0], [0.5, 0.15, 1.05], [1.0, 0.4, 1.1]]
 
-BASE = """
-seed = 3
-[config]
-duration = 0.5
-dt = 0.01
-[wind]
-mean_speeds = [0.0, 5.0]
-train_seeds = [0, 1]
-heldout_seeds = [50]
-"""
+BASE = "\nseed = 3\n" + tiny_config(0.5) + TINY_WIND
 
 CITY = f"""
 [waypoints.city]
@@ -45,16 +37,6 @@ points = {CITY_POINTS}
 RANDOMIZE = "[randomize]\nmass_scale = [0.8, 1.2]\ndrag_scale = [0.6, 1.6]\n"
 
 
-def _write(tmp_path, text, name="job.toml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return str(p)
-
-
-def _job(tmp_path, text, name="job.toml"):
-    return tuning.load_job(_write(tmp_path, text, name))
-
-
 def _genome(job):
     return tuning.gains_to_genome(jq.Gains.paper(), job.tune).astype(job.dtype)
 
@@ -63,15 +45,15 @@ def _genome(job):
 
 
 def test_paths_default_to_the_config_path_and_heldout_to_paths(tmp_path):
-    job = _job(tmp_path, "laws = 1\n" + BASE)
+    job = make_job(tmp_path, "laws = 1\n" + BASE)
     assert job.paths == ("helix",) and job.heldout_paths == ("helix",) and job.waypoints == ()
     assert job.path_config("helix") is job.config  # the one path flies the config itself
-    line = _job(tmp_path, "laws = 1\n" + BASE.replace("[config]", '[config]\npath = "line"'))
+    line = make_job(tmp_path, "laws = 1\n" + BASE.replace("[config]", '[config]\npath = "line"'))
     assert line.paths == ("line",) and line.heldout_paths == ("line",)
     assert line.path_config("line") is line.config
 
     text = 'laws = 1\npaths = ["line", "city"]\nheldout_paths = ["figure8", "city"]\n'
-    job = _job(tmp_path, text + BASE + CITY)
+    job = make_job(tmp_path, text + BASE + CITY)
     assert job.paths == ("line", "city") and job.heldout_paths == ("figure8", "city")
     assert job.waypoints == (("city", tuple(CITY_TIMES), tuple(tuple(p) for p in CITY_POINTS)),)
     city = job.path_config("city").path
@@ -80,18 +62,18 @@ def test_paths_default_to_the_config_path_and_heldout_to_paths(tmp_path):
     assert job.path_config("line") == job.config.replace(path="line")
     # the same file parsed twice: equal jobs and configs, one compiled rollout for both
     (tmp_path / "again").mkdir()
-    again = _job(tmp_path / "again", text + BASE + CITY)
+    again = make_job(tmp_path / "again", text + BASE + CITY)
     assert again == job and hash(again.path_config("city")) == hash(job.path_config("city"))
     # the helix's path_params stay with config.path; another path flies its defaults
     params = BASE.replace("[config]", "[config]\npath_params = {radius = 3.0}")
-    job = _job(tmp_path, 'laws = 1\npaths = ["helix", "line"]\n' + params)
+    job = make_job(tmp_path, 'laws = 1\npaths = ["helix", "line"]\n' + params)
     assert dict(job.path_config("helix").path_params) == {"radius": 3.0}
     assert job.path_config("line").path_params == ()
 
 
 def test_one_waypoint_path_per_definition_and_compiled_once(tmp_path):
     text = 'laws = 1\npaths = ["city"]\n' + BASE + CITY
-    a, b = _job(tmp_path, text), _job(tmp_path, text, "b.toml")
+    a, b = make_job(tmp_path, text), make_job(tmp_path, text, "b.toml")
     assert a.path_config("city").path is b.path_config("city").path  # built once
     traces = []
 
@@ -181,7 +163,7 @@ WP = 'paths = ["city"]\n[waypoints.city]\n'  # a job flying its own waypoint pat
 )
 def test_bad_paths_and_waypoints_name_the_key(tmp_path, text, match):
     with pytest.raises(tuning.JobError, match=match):
-        tuning.load_job(_write(tmp_path, text))
+        tuning.load_job(write_job(tmp_path, text))
 
 
 @pytest.mark.parametrize(
@@ -196,7 +178,7 @@ def test_bad_paths_and_waypoints_name_the_key(tmp_path, text, match):
     ],
 )
 def test_bad_paths_cli_one_line_exit_2(tmp_path, capsys, text, key):
-    path = _write(tmp_path, text)
+    path = write_job(tmp_path, text)
     assert main(["tune", path, "--out", str(tmp_path / "o")]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in lines[0]
@@ -209,7 +191,7 @@ def test_bad_paths_cli_one_line_exit_2(tmp_path, capsys, text, key):
 @pytest.mark.slow
 def test_objective_is_the_mean_over_paths_laws_winds_and_path_major_plants(tmp_path):
     text = 'x64 = true\nlaws = "both"\npaths = ["figure8", "city"]\n' + BASE + CITY + RANDOMIZE
-    job = _job(tmp_path, text)
+    job = make_job(tmp_path, text)
     single, population = tuning.make_objective(job)
     genome = _genome(job)
     gains = tuning.genome_to_gains(genome, job.tune, job.base_gains)
@@ -271,9 +253,9 @@ def _old_objective(job):
 
 @pytest.mark.slow
 def test_one_path_gives_exactly_the_old_objective(tmp_path):
-    job = _job(tmp_path, "x64 = true\nlaws = 1\n" + BASE + RANDOMIZE)
+    job = make_job(tmp_path, "x64 = true\nlaws = 1\n" + BASE + RANDOMIZE)
     text = 'x64 = true\nlaws = 1\npaths = ["helix"]\n' + BASE + RANDOMIZE
-    explicit = _job(tmp_path, text, "two.toml")
+    explicit = make_job(tmp_path, text, "two.toml")
     assert job.paths == explicit.paths == ("helix",)
     genome = _genome(job) + 0.05  # not the paper's gains exactly
     single, _ = tuning.make_objective(job)
@@ -309,7 +291,7 @@ OUTPUTS = ("best_gains.json", "heldout.json", "summary.json", "history.csv", "re
 def default_run(tmp_path_factory):
     """``jaxquad tune JOB`` without --out, in a fresh working directory: (cwd, stdout)."""
     cwd = tmp_path_factory.mktemp("cwd")
-    job_file = _write(cwd, RUN, "paths2.toml")
+    job_file = write_job(cwd, RUN, "paths2.toml")
     here = os.getcwd()
     out = io.StringIO()
     try:
@@ -341,7 +323,7 @@ def test_tune_default_out_and_explicit_out(tmp_path, monkeypatch):
     monkeypatch.setattr(tuning, "run_job", fake_run_job)
     monkeypatch.setattr(tuning, "report", lambda out: f"report of {out}")
     monkeypatch.chdir(tmp_path)
-    job_file = _write(tmp_path, 'name = "tiny"\nlaws = 1\n' + BASE)
+    job_file = write_job(tmp_path, 'name = "tiny"\nlaws = 1\n' + BASE)
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         assert main(["tune", job_file]) == 0
@@ -423,6 +405,6 @@ def test_resume_after_kills_with_two_paths_is_bitwise_identical(default_run, tmp
         assert open(os.path.join(out, name), "rb").read() == (ref / name).read_bytes(), name
     assert len(open(os.path.join(out, "history.csv")).read().splitlines()) == 5
     # the checkpoint is tied to the job file: another set of paths is another job
-    other = tuning.load_job(_write(tmp_path, RUN.replace('heldout_paths = ["line", "city"]', "")))
+    other = make_job(tmp_path, RUN.replace('heldout_paths = ["line", "city"]', ""))
     with pytest.raises(tuning.JobError, match="belongs to a different job file"):
         tuning.run_job(other, out, resume=True, log=KillAt("no such line"))

@@ -8,6 +8,7 @@ import os
 
 import numpy as np
 import pytest
+from _jobs import make_job
 from _streams import KillAt
 
 from jaxquad import tuning
@@ -17,12 +18,6 @@ from jaxquad.tuning import _checkpoint
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 SMOKE = os.path.join(ROOT, "tuning", "smoke.toml")
 OUTPUTS = ("best_gains.json", "heldout.json", "summary.json", "history.csv", "refine.csv")
-
-
-def _job(tmp_path, text, name="job.toml"):
-    p = tmp_path / name
-    p.write_text(text)
-    return tuning.load_job(str(p))
 
 
 @pytest.mark.parametrize(
@@ -40,14 +35,14 @@ def _job(tmp_path, text, name="job.toml"):
 )
 def test_bad_search_section_names_the_key(tmp_path, text, match):
     with pytest.raises(tuning.JobError, match=match):
-        _job(tmp_path, text)
+        make_job(tmp_path, text)
 
 
 def test_search_defaults_and_settings(tmp_path):
-    plain = _job(tmp_path, "seed = 4\n")
+    plain = make_job(tmp_path, "seed = 4\n")
     assert (plain.search, plain.search_key, plain.sigma) == ("ga", 4, 0.25)
     assert plain.search_settings() == {"method": "ga", "seed": 4}
-    job = _job(tmp_path, "seed = 4\n[search]\nmethod = 'cmaes'\nseed = 9\nsigma = 0.4\n")
+    job = make_job(tmp_path, "seed = 4\n[search]\nmethod = 'cmaes'\nseed = 9\nsigma = 0.4\n")
     assert job.search_settings() == {"method": "cmaes", "seed": 9, "sigma": 0.4}
     assert job.cma.pop_size == job.ga.pop_size == 64 and job.cma.sigma == 0.4
     every = {tuning.find_job(name).search for name in tuning.bundled_jobs()}
