@@ -457,6 +457,27 @@ def test_tune_prints_report_writes_timings_apart_and_reruns_identically(tmp_path
     assert "timings.json" in changed
 
 
+def test_a_job_without_refinement_flies_no_single_genome_objective(tmp_path, monkeypatch):
+    from jaxquad.tuning import _run
+
+    def make_objective(job):
+        single, population = _objective.make_objective(job)
+
+        def refuse(genome):
+            raise AssertionError("the single-genome objective ran in a job without refinement")
+
+        return refuse, population
+
+    monkeypatch.setattr(_run, "make_objective", make_objective)
+    job = make_job(tmp_path, TINY.replace("steps = 2", "steps = 0"))
+    out = str(tmp_path / "out")
+    summary = tuning.run_job(job, out, log=io.StringIO())
+    assert summary["objective_refined"] is None and summary["kept"] == "ga"
+    assert summary["objective_final"] == summary["objective_ga"]
+    assert open(os.path.join(out, "refine.csv")).read().splitlines()[1:] == []
+    assert "no refinement" in tuning.report(out)
+
+
 def _float_arrays(out):
     """{name: dtype} of the checkpoint's floating arrays."""
     with np.load(os.path.join(out, "checkpoint.npz")) as z:

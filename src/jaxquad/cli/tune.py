@@ -50,8 +50,9 @@ def run(args) -> None:
     t0 = time.perf_counter()
     summary = tuning.run_job(job, out, resume=args.resume)
     print(tuning.report(out))
+    refined = summary["objective_refined"]
     print(
         f"{job.name}: J {job.search} {summary['objective_ga']:.6g}, "
-        f"refined {summary['objective_refined']:.6g}, kept {summary['kept']}; "
-        f"{time.perf_counter() - t0:.1f} s; outputs in {out}"
+        + ("no refinement" if refined is None else f"refined {refined:.6g}, kept {summary['kept']}")
+        + f"; {time.perf_counter() - t0:.1f} s; outputs in {out}"
     )

@@ -146,6 +146,7 @@ def _timings(ctx, meta) -> dict:
         "seconds_per_generation_median": float(np.median(gens)) if gens else None,
         "seconds_per_generation": gens,
         "seconds_per_refine_step": steps,
+        "seconds_heldout": meta["timings"].get("heldout"),
         "note": "generations and steps of earlier runs of a resumed job included",
         "machine": machine_info(),
     }
@@ -199,7 +200,9 @@ def finish(ctx, meta, state) -> dict:
     """Choose, evaluate held-out, write every output file; returns the summary."""
     j_ga, refined, keep, x_final = _choose(ctx, meta, state)
     tuned = genome_to_gains(x_final, ctx.job.tune, ctx.job.base_gains)
+    t0 = time.perf_counter()
     heldout = heldout_tables(ctx.job, tuned, ctx.dtype)
+    meta["timings"]["heldout"] = time.perf_counter() - t0  # its compiles included
     summary = _summary(ctx, j_ga, refined, keep)
     out = ctx.out
     write_json(os.path.join(out, "best_gains.json"), tuned.to_dict())

@@ -49,9 +49,9 @@ def _objective_line(s) -> str:
     paths = s.get("train_paths") or []
     where = "training winds" + (f" on paths {', '.join(paths)}" if len(paths) > 1 else "")
     method = (s.get("search") or {}).get("method", "ga")  # summaries before [search]: GA
-    line = (
-        f"objective J ({where}): {LABELS[method]} {s['objective_ga']:.6g}, refined "
-        f"{s['objective_refined']:.6g}, kept {s['kept']}"
+    refined = s.get("objective_refined")
+    line = f"objective J ({where}): {LABELS[method]} {s['objective_ga']:.6g}, " + (
+        "no refinement" if refined is None else f"refined {refined:.6g}, kept {s['kept']}"
     )
     if s.get("objective_paper") is not None:
         line += f"; paper's gains {s['objective_paper']:.6g}"

@@ -200,6 +200,11 @@ def _refine_phase(ctx: RunContext, meta, state, arrays) -> None:
     finds no lower J; records the kept iterate as meta["refine_best"], then moves to the
     held-out phase."""
     job = ctx.job
+    if job.refine_steps == 0:  # the refinement steps aside: nothing compiled, nothing flown
+        meta["phase"] = "heldout"
+        checkpoint(ctx, meta, state)
+        _finish.write_refine(ctx.out, meta)
+        return
     opt = _refine.optimizer(job.learning_rate, job.clip_norm)
     carry = _refine_start(ctx, meta, state, arrays, opt)
     value_and_grad = jax.jit(jax.value_and_grad(ctx.single))
