@@ -36,7 +36,7 @@ TINY = '\nname = "tiny"\nlaws = 1\nseed = 3\nscenario = "flight"\n' + tiny_confi
         ),
         (
             "[randomize]\ngravity = [0.9, 1.1]\n",
-            r"^randomize\.gravity: unknown key; accepted: drag_scale, mass_scale$",
+            r"^randomize\.gravity: unknown key; accepted: drag_scale, draw, mass_scale$",
         ),
         ("objective = 3\n", r"^objective: expected a table"),
         ("randomize = [0.8, 1.2]\n", r"^randomize: expected a table"),
@@ -182,6 +182,20 @@ def test_objective_equals_hand_computation_from_evaluate(tmp_path):
     assert want > sum(ise_only) / 2 * (1 + 1e-6)  # the extra terms count
     j, _ = population(jnp.stack([genome, genome]))
     np.testing.assert_allclose(np.asarray(j), [want, want], rtol=1e-10)
+
+
+def test_corner_draws_are_the_ends_nearest_the_uniform_draws(tmp_path):
+    ranges = "mass_scale = [0.8, 1.2]\ndrag_scale = [0.6, 1.6]\n"
+    uniform = make_job(tmp_path, TINY + "[randomize]\n" + ranges)
+    corners = make_job(tmp_path, TINY + '[randomize]\ndraw = "corners"\n' + ranges, "c.toml")
+    n = 64
+    draws = tuning.plant_draws(uniform, n), tuning.plant_draws(corners, n)
+    for u, c, (lo, hi) in zip(*draws, ((0.8, 1.2), (0.6, 1.6)), strict=True):
+        u, c = np.asarray(u), np.asarray(c)
+        np.testing.assert_array_equal(c, np.where(u < (lo + hi) / 2, lo, hi).astype(c.dtype))
+        assert 0.3 < np.mean(c == np.float32(hi)) < 0.7  # both ends, about half each
+    with pytest.raises(tuning.JobError, match="randomize.draw"):
+        make_job(tmp_path, TINY + '[randomize]\ndraw = "edges"\n' + ranges, "bad.toml")
 
 
 @pytest.mark.slow

@@ -44,6 +44,7 @@ from jaxquad.tuning._values import JobError, _num, _pair, _reject_unknown, _seed
 
 DEFAULT_BOUNDS = (0.1, 100.0)  # per tuned gain, docs/model.md §9
 SCENARIOS = ("paper", "flight")
+PLANT_DRAWS = ("uniform", "corners")  # [randomize] draw: inside the ranges, or at their ends
 SEARCHES = ("ga", "cmaes")  # [search] method: jaxquad._ga, or the cmaes package (jaxquad._cmaes)
 DEFAULT_SIGMA = 0.25  # [search] sigma: CMA-ES's initial step, a fraction of each log-bound width
 WAYPOINT_KEYS = ("points", "times")  # the keys of each [waypoints.NAME]
@@ -101,6 +102,8 @@ class Job:
         mass_scale_range: [randomize] mass_scale (low, high) of the training plants, or
             None.
         drag_scale_range: [randomize] drag_scale (low, high), or None.
+        plant_draw: [randomize] draw, one of :data:`PLANT_DRAWS`: each factor uniform in
+            its range, or one of its two ends (the four mass/drag corners of §20).
         search: [search] method, one of :data:`SEARCHES` ("ga" or "cmaes").
         search_seed: [search] seed; None: the job's seed.
         sigma: [search] sigma, CMA-ES's initial step as a fraction of each log-bound
@@ -144,6 +147,7 @@ class Job:
     saturation_weight: float = 0.0
     mass_scale_range: tuple | None = None
     drag_scale_range: tuple | None = None
+    plant_draw: str = "uniform"  # [randomize] draw, one of PLANT_DRAWS
     search: str = "ga"  # [search] method, one of SEARCHES
     search_seed: int | None = None  # [search] seed; None: the job's seed
     sigma: float = DEFAULT_SIGMA  # [search] sigma (cmaes)
@@ -234,7 +238,7 @@ SECTIONS = {
     "objective": {
         "effort", "pitch_limit", "pitch_weight", "roll_limit", "roll_weight", "saturation",
     },
-    "randomize": {"mass_scale", "drag_scale"},
+    "randomize": {"mass_scale", "drag_scale", "draw"},
     "waypoints": set(WAYPOINT_KEYS),  # the keys of each [waypoints.NAME]
 }  # fmt: skip
 
@@ -414,6 +418,11 @@ def _randomize_section(raw) -> dict:
     for key, field in (("mass_scale", "mass_scale_range"), ("drag_scale", "drag_scale_range")):
         v = rnd.get(key)
         out[field] = None if v is None else _pair(f"randomize.{key}", v, strict=False)
+    draw = rnd.get("draw", PLANT_DRAWS[0])
+    if draw not in PLANT_DRAWS:
+        shown = " or ".join(f'"{d}"' for d in PLANT_DRAWS)
+        raise JobError(f"randomize.draw: accepted {shown}, got {draw!r}")
+    out["plant_draw"] = draw
     return out
 
 

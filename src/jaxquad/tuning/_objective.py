@@ -39,8 +39,10 @@ _PLANT_STREAM = 0x504C414E  # "PLAN"
 def plant_draws(job: Job, n_flights: int, dtype=None):
     """The training plants' scale factors ([randomize], docs/model.md §15).
 
-    Drawn uniformly from the job's ranges with a key from the job's seed: the same draws
-    every call (common random numbers).
+    Drawn from the job's ranges with a key from the job's seed, the same draws every call
+    (common random numbers): uniformly inside each range, or with ``[randomize] draw =
+    "corners"`` at one of its two ends with probability 1/2 each (the four mass/drag
+    corners of the robustness check, docs/model.md §20).
 
     Args:
         job: the job.
@@ -62,7 +64,10 @@ def plant_draws(job: Job, n_flights: int, dtype=None):
             if rng is None:
                 out.append(jnp.ones((n_flights,), dtype))
             else:
-                out.append(jax.random.uniform(k, (n_flights,), dtype, rng[0], rng[1]))
+                u = jax.random.uniform(k, (n_flights,), dtype, rng[0], rng[1])
+                if job.plant_draw == "corners":  # the same key: an end where u falls nearer
+                    u = jnp.where(u < (rng[0] + rng[1]) / 2, rng[0], rng[1]).astype(dtype)
+                out.append(u)
     return tuple(out)
 
 
@@ -251,6 +256,7 @@ def objective_settings(job: Job) -> dict:
         "randomize": {
             "mass_scale": None if job.mass_scale_range is None else list(job.mass_scale_range),
             "drag_scale": None if job.drag_scale_range is None else list(job.drag_scale_range),
+            "draw": job.plant_draw,
             "seed": job.seed if draws is not None else None,
             "train_mass_scale": None if draws is None else np.asarray(draws[0]).tolist(),
             "train_drag_scale": None if draws is None else np.asarray(draws[1]).tolist(),
