@@ -433,8 +433,9 @@ class Config:
         """The physical loop of docs/model.md §17, the flight preset.
 
         The rigid body with the air side-slip loop (k_y = 1/s, r = chi_d_dot, bank limit
-        0.6 rad, roll loop 64/16), air-relative wind, trimmed start, law 2 bumpless,
-        rotors, sampled control with 20 ms delay, altitude integral 8 s^-3.
+        0.6 rad, roll loop 64/16), air-relative wind, trimmed start, law 2 bumpless with
+        its exact integral (§5), law 1 bumpless, rotors, sampled control with 20 ms delay,
+        altitude integral 8 s^-3 (:data:`FLIGHT_PRESET`, :data:`FLIGHT_RIGID_BODY`).
 
         Args:
             **overrides: Config fields applied on top of the preset.

@@ -60,6 +60,9 @@ def _result(tr, args, cfg, gains, wall) -> dict:
         "diverged": diverged,
         "diverged_at": float(tr.diverged_at) if diverged else None,
         **{k: float(getattr(tr, k)) for k in ("peak_pitch", "peak_roll", "saturation", "effort")},
+        # the speed loop at t = T (docs/model.md §7): the forward speed it flew and its command
+        "final_speed": float(tr.forward_speed[-1]),
+        "final_speed_command": float(tr.speed_command[-1]),
         "settings": {
             "scenario": args.scenario,
             "config": config_settings(cfg),
@@ -97,4 +100,8 @@ def _print_summary(out, args, cfg) -> None:
         f"peak pitch {out['peak_pitch']:.4g} rad, peak roll {out['peak_roll']:.4g} rad, "
         f"rotor saturation {100 * out['saturation']:.3g}% "
         f"of steps, effort {out['effort']:.4g}; {out['wall_seconds']:.2f} s wall incl. compile"
+    )
+    print(
+        f"at t = T: forward speed {out['final_speed']:.4g} m/s against its command "
+        f"{out['final_speed_command']:.4g} m/s"
     )
