@@ -6,6 +6,8 @@ law 2 with mu_v = 3) on each case of :data:`CASES`, and the gradient of the batc
 over 5 s flights of ``Config(law=1)``. ``--save FILE.npz`` stores the arrays;
 ``--compare FILE.npz`` prints, per case, "bitwise equal" or the largest relative difference
 (``--rtol R``: exit 1 if a case differs by more); ``--cases`` and ``--dtypes`` pick some.
+``--flight-set FIELD=VALUE`` (repeatable) overrides a field of the flight cases' preset,
+e.g. to fly an older revision's preset on this one (``law2_integral=paper``).
 It uses only jaxquad's public API, so it runs on other revisions too (a case a revision
 cannot build is reported as such): ``PYTHONPATH=<worktree>/src python -m benchmarks digest
 --save a.npz``, then ``python -m benchmarks digest --compare a.npz`` for this one. It flies
@@ -32,8 +34,11 @@ GRAD_SECONDS = 5.0
 DTYPES = ("float32", "float64")
 
 
-def compute(batch: int, duration: float, cases=(*CASES, "grad"), dtypes=DTYPES) -> dict:
-    """{"<dtype>.<case>": ISE array, "<dtype>.grad": gradient (6,)}, printed as computed."""
+def compute(
+    batch: int, duration: float, cases=(*CASES, "grad"), dtypes=DTYPES, flight_set=None
+) -> dict:
+    """{"<dtype>.<case>": ISE array, "<dtype>.grad": gradient (6,)}, printed as computed;
+    ``flight_set`` ({field: value}) overrides fields of the flight cases' preset."""
     import jax
 
     import jaxquad as jq
@@ -46,7 +51,8 @@ def compute(batch: int, duration: float, cases=(*CASES, "grad"), dtypes=DTYPES) 
             key = f"{dtype}.{name}"
             try:
                 make = jq.Config if ctor == "Config" else jq.Config.flight
-                cfg = make(**kw, duration=duration)
+                extra = {} if ctor == "Config" else dict(flight_set or {})
+                cfg = make(**kw, **extra, duration=duration)
                 ise = jq.evaluate(gains_for(cfg.law, dtype), cfg, winds).ise
             except (TypeError, ValueError, AttributeError) as e:  # an older revision
                 print(f"{key:32s} not built by this revision ({type(e).__name__}: {e})")
@@ -93,6 +99,9 @@ def run(args) -> int:
     import jaxquad as jq
 
     meta = {"batch": args.batch, "duration": args.duration}
+    flight_set = dict(args.flight_set or [])
+    if flight_set:
+        print(f"digest: the flight cases fly Config.flight(**{flight_set})")
     if args.compare:
         with np.load(args.compare) as f:
             saved = json.loads(str(f["meta"])) if "meta" in f.files else {}
@@ -100,7 +109,7 @@ def run(args) -> int:
             print(f"digest: {args.compare} was made with {saved}, not {meta}", file=sys.stderr)
             return 2
     print(f"digest: jaxquad from {jq.__file__}, batch {args.batch}, {args.duration:g} s flights")
-    arrays = compute(args.batch, args.duration, args.cases, args.dtypes)
+    arrays = compute(args.batch, args.duration, args.cases, args.dtypes, flight_set)
     if args.save:
         np.savez(args.save, meta=np.asarray(json.dumps(meta)), **arrays)
         print(f"wrote {args.save}")

@@ -171,7 +171,13 @@ def _programs(args):
 
     import jaxquad as jq
     from benchmarks._util import bench_winds, flight_job, gains_for
-    from jaxquad._evaluate import lower
+
+    try:
+        from jaxquad._evaluate import lower
+    except ImportError:  # a revision before the seam: the public function, jitted whole
+
+        def lower(gains, cfg, winds):
+            return jax.jit(jq.evaluate).lower(gains, cfg, winds)
 
     if args.job:
         job, single, population, genomes = flight_job(args.steps * 0.005)
