@@ -43,6 +43,7 @@ def register(sub) -> None:
 
 def run(args) -> None:
     from jaxquad import tuning
+    from jaxquad.tuning._report import refinement_text
 
     job = tuning.find_job(args.job)  # it runs in its own dtype (x64 = true: float64)
     job = tuning.with_search(job, args.search, args.search_seed)
@@ -50,9 +51,7 @@ def run(args) -> None:
     t0 = time.perf_counter()
     summary = tuning.run_job(job, out, resume=args.resume)
     print(tuning.report(out))
-    refined = summary["objective_refined"]
     print(
         f"{job.name}: J {job.search} {summary['objective_ga']:.6g}, "
-        + ("no refinement" if refined is None else f"refined {refined:.6g}, kept {summary['kept']}")
-        + f"; {time.perf_counter() - t0:.1f} s; outputs in {out}"
+        f"{refinement_text(summary)}; {time.perf_counter() - t0:.1f} s; outputs in {out}"
     )

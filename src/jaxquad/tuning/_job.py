@@ -40,7 +40,7 @@ from jaxquad._config import BUILTIN_PATHS, PLANTS
 from jaxquad._config import FIELDS as CONFIG_FIELDS
 from jaxquad._ga import GAParams
 from jaxquad.tuning._genome import LAW_GAINS
-from jaxquad.tuning._values import JobError, _num, _pair, _reject_unknown, _seeds, _table
+from jaxquad.tuning._values import JobError, _choice, _num, _pair, _reject_unknown, _seeds, _table
 
 DEFAULT_BOUNDS = (0.1, 100.0)  # per tuned gain, docs/model.md §9
 SCENARIOS = ("paper", "flight")
@@ -418,11 +418,7 @@ def _randomize_section(raw) -> dict:
     for key, field in (("mass_scale", "mass_scale_range"), ("drag_scale", "drag_scale_range")):
         v = rnd.get(key)
         out[field] = None if v is None else _pair(f"randomize.{key}", v, strict=False)
-    draw = rnd.get("draw", PLANT_DRAWS[0])
-    if draw not in PLANT_DRAWS:
-        shown = " or ".join(f'"{d}"' for d in PLANT_DRAWS)
-        raise JobError(f"randomize.draw: accepted {shown}, got {draw!r}")
-    out["plant_draw"] = draw
+    out["plant_draw"] = _choice("randomize.draw", rnd.get("draw", PLANT_DRAWS[0]), PLANT_DRAWS)
     return out
 
 
@@ -493,10 +489,7 @@ def _search_section(raw) -> dict:
     Both methods search the same log-gain box with ``[ga] population`` x ``generations``
     evaluations; the other [ga] keys are the GA's operators."""
     sec = raw.get("search", {})
-    method = sec.get("method", "ga")
-    if method not in SEARCHES:
-        shown = " or ".join(f'"{m}"' for m in SEARCHES)
-        raise JobError(f"search.method: accepted {shown}, got {method!r}")
+    method = _choice("search.method", sec.get("method", "ga"), SEARCHES)
     seed = sec.get("seed")
     if seed is not None:
         seed = _num("search.seed", seed, lo=0, integer=True)
@@ -524,9 +517,8 @@ def with_search(job: Job, method=None, seed=None) -> Job:
     Raises:
         JobError: for an unknown method or a bad seed.
     """
-    if method is not None and method not in SEARCHES:
-        shown = " or ".join(f'"{m}"' for m in SEARCHES)
-        raise JobError(f"search.method: accepted {shown}, got {method!r}")
+    if method is not None:
+        _choice("search.method", method, SEARCHES)
     if seed is not None:
         _num("search.seed", seed, lo=0, integer=True)
     return dataclasses.replace(

@@ -45,14 +45,20 @@ def _gains_lines(gains, paper, tuned_fields) -> list[str]:
     return lines
 
 
+def refinement_text(summary) -> str:
+    """'refined J, kept ga|refined', or 'no refinement' for a job without one."""
+    refined = summary.get("objective_refined")
+    if refined is None:
+        return "no refinement"
+    return f"refined {refined:.6g}, kept {summary['kept']}"
+
+
 def _objective_line(s) -> str:
     paths = s.get("train_paths") or []
     where = "training winds" + (f" on paths {', '.join(paths)}" if len(paths) > 1 else "")
     method = (s.get("search") or {}).get("method", "ga")  # summaries before [search]: GA
-    refined = s.get("objective_refined")
-    line = f"objective J ({where}): {LABELS[method]} {s['objective_ga']:.6g}, " + (
-        "no refinement" if refined is None else f"refined {refined:.6g}, kept {s['kept']}"
-    )
+    line = f"objective J ({where}): {LABELS[method]} {s['objective_ga']:.6g}, "
+    line += refinement_text(s)
     if s.get("objective_paper") is not None:
         line += f"; paper's gains {s['objective_paper']:.6g}"
         if s.get("objective_paper_note"):

@@ -196,15 +196,18 @@ def _refine_start(ctx: RunContext, meta, state, arrays, opt) -> RefineState:
 
 
 def _refine_phase(ctx: RunContext, meta, state, arrays) -> None:
-    """Refinement steps (``_refine``) until ``job.refine_steps`` or the first step that
-    finds no lower J; records the kept iterate as meta["refine_best"], then moves to the
-    held-out phase."""
+    """Refinement steps (``_refine``), if the job has any, then the move to the held-out
+    phase. A job with ``refine_steps = 0`` compiles and flies no single-genome objective."""
+    carry = _refine_steps(ctx, meta, state, arrays) if ctx.job.refine_steps else None
+    meta["phase"] = "heldout"
+    checkpoint(ctx, meta, state, carry)
+    _finish.write_refine(ctx.out, meta)
+
+
+def _refine_steps(ctx: RunContext, meta, state, arrays) -> RefineState:
+    """Steps until ``job.refine_steps`` or the first that finds no lower J; records the
+    kept iterate as meta["refine_best"] and returns the refinement's state."""
     job = ctx.job
-    if job.refine_steps == 0:  # the refinement steps aside: nothing compiled, nothing flown
-        meta["phase"] = "heldout"
-        checkpoint(ctx, meta, state)
-        _finish.write_refine(ctx.out, meta)
-        return
     opt = _refine.optimizer(job.learning_rate, job.clip_norm)
     carry = _refine_start(ctx, meta, state, arrays, opt)
     value_and_grad = jax.jit(jax.value_and_grad(ctx.single))
@@ -225,6 +228,4 @@ def _refine_phase(ctx: RunContext, meta, state, arrays) -> None:
         "objective": float(carry.objective),
         "genome": np.asarray(carry.params).tolist(),
     }
-    meta["phase"] = "heldout"
-    checkpoint(ctx, meta, state, carry)
-    _finish.write_refine(ctx.out, meta)
+    return carry

@@ -69,6 +69,15 @@ def _table(raw, key, what) -> dict:
     return value
 
 
+def _choice(key, v, accepted):
+    """``v`` when it is one of ``accepted``; else a JobError naming the key and the values
+    it accepts (``accepted "ga" or "cmaes", got 'pso'``)."""
+    if v not in accepted:
+        shown = " or ".join(f'"{a}"' for a in accepted)
+        raise JobError(f"{key}: accepted {shown}, got {v!r}")
+    return v
+
+
 def _reject_unknown(section, table, accepted, problem="unknown key; accepted") -> None:
     """A JobError naming the first key of ``table`` not in ``accepted`` (listed)."""
     for k in table:
