@@ -27,6 +27,7 @@ CASES = {  # name -> (Config constructor, keyword arguments)
     "paper-law2": ("Config", {"law": 2}),
     "flight-rigid-law1": ("flight", {"law": 1}),
     "flight-rigid-law2": ("flight", {"law": 2}),
+    "flight-rigid-law2-figure8": ("flight", {"law": 2, "path": "figure8"}),  # chi_ref_ddot != 0
     "flight-nonholonomic-law1": ("flight", {"plant": "nonholonomic", "law": 1}),
     "flight-nonholonomic-law2": ("flight", {"plant": "nonholonomic", "law": 2}),
 }

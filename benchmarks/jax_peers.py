@@ -48,13 +48,12 @@ def _build(args) -> list[dict]:
     import jax
 
     import jaxquad as jq
-    from jaxquad._evaluate import lower
 
     winds, out = bench_winds(args.batch), []
 
     def jaxquad(name, cfg, gains):
         out.append({"name": name, "call": functools.partial(jq.evaluate, gains, cfg, winds),
-                    "compiled": lambda: lower(gains, cfg, winds).compile(), "batch": args.batch,
+                    "compiled": lambda: jq.lower(gains, cfg, winds).compile(), "batch": args.batch,
                     "n_steps": cfg.n_steps, "dt": cfg.dt})  # fmt: skip
 
     cfg, paper = loop_config("default", args.duration), gains_for(1, args.dtype)

@@ -1,6 +1,6 @@
 """``python -m benchmarks profile``: what the compiled step spends its time on.
 
-From the optimised HLO of what ``jaxquad.evaluate`` runs (``jaxquad._evaluate.lower``, the
+From the optimised HLO of what ``jaxquad.evaluate`` runs (``jaxquad.lower``, the
 documented seam), or with ``--job flight`` of the flight tuning job's objective (both
 laws, its two training paths, its 45 ms training delay, randomised plants; its population
 version on a GA population, and ``jax.value_and_grad`` of its one-genome version): the
@@ -172,9 +172,8 @@ def _programs(args):
     import jaxquad as jq
     from benchmarks._util import bench_winds, flight_job, gains_for
 
-    try:
-        from jaxquad._evaluate import lower
-    except ImportError:  # a revision before the seam: the public function, jitted whole
+    lower = getattr(jq, "lower", None)
+    if lower is None:  # a revision before jaxquad.lower: the public function, jitted whole
 
         def lower(gains, cfg, winds):
             return jax.jit(jq.evaluate).lower(gains, cfg, winds)

@@ -20,15 +20,13 @@ one cut short resumes from its checkpoint; with ``--keep``, a run whose folder i
 (the folders are git-ignored) keeps its record in ``OUT/compare.json`` and is not run
 again. After every run the comparison is rewritten:
 ``OUT/compare.json`` (one record per run, and per job and method the aggregates) and
-``OUT/compare.md`` (the tables). Between two methods, on the seeds both finished
-(:func:`decide`):
-
-1. the one that loses fewer held-out flights wins, counted over every seed run's held-out
-   table on the job's plant at each held-out delay (the training delay and the preset's);
-2. at equal count, the lower held-out ISE paired per flight wins: the geometric mean of
-   the per-flight ISE ratios over the flights both fly (heldout.json keeps each flight's
-   ISE), where a mean within ``TIE`` (1 %) of 1 is a tie;
-3. then the larger smallest delay margin wins; else neither, and the job keeps the GA.
+``OUT/compare.md`` (the tables). Between two methods, and between each arm and the
+baseline, on the seeds both finished, the rule is :func:`jaxquad.tuning.decide` (its
+docstring has the rules and their order): held-out flights lost, then the flights of the
+four mass/drag corners lost (the robustness check's), then the held-out ISE paired per
+flight (a tie within 1 %), then the smallest delay margin; else neither, and the job keeps
+the GA (an arm, the baseline). ``--table-only --keep`` re-decides from the records of
+``OUT/compare.json`` alone, flying nothing.
 """
 
 from __future__ import annotations
@@ -42,13 +40,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxquad._io import atomic_write, parse_seeds, read_json, write_json
+from jaxquad.io import Parser, UsageError, atomic_write, parse_seeds, read_json, write_json
 
 DEFAULT_JOBS = ("smoke", "law1", "law2", "paper", "flight")
 DEFAULT_SEEDS = (0, 1, 2)
 DEFAULT_SEEDS_FOR = {"paper": (0, 1), "flight": (0, 1, 2)}  # 5-42 and 6-14 min a run
 METHODS = ("ga", "cmaes")
-TIE = 0.01  # held-out ISE means within 1 % of each other: neither wins
 DEFAULT_RUNS = os.path.join("runs", "search_compare")
 DEFAULT_OUT = os.path.join("results", "tuning", "search_compare")
 
@@ -73,16 +70,17 @@ def parse_arm(text: str, base: str) -> Arm:
 
     name, sep, body = text.partition(":")
     if not sep or not name.strip():
-        raise SystemExit(f"--arm: expected NAME:key=value;key=value, got {text!r}")
+        raise UsageError(f"search: --arm: expected NAME:key=value;key=value, got {text!r}")
     pairs = []
     for item in filter(None, (i.strip() for i in body.split(";"))):
         key, eq, value = item.partition("=")
         if not eq:
-            raise SystemExit(f"--arm {name}: expected key=value, got {item!r}")
+            raise UsageError(f"search: --arm {name}: expected key=value, got {item!r}")
         try:
             pairs.append((key.strip(), tomllib.loads(f"v = {value.strip()}")["v"]))
         except tomllib.TOMLDecodeError:
-            raise SystemExit(f"--arm {name}: {value.strip()!r} is not a TOML value") from None
+            why = f"{value.strip()!r} is not a TOML value"
+            raise UsageError(f"search: --arm {name}: {why}") from None
     return Arm(name.strip(), base, tuple(pairs))
 
 
@@ -90,30 +88,19 @@ def _job(spec, method, seed):
     """The job (bundled name, file, or :class:`Arm`) with its search method and seed
     replaced."""
     from jaxquad import tuning
-    from jaxquad.tuning._job import with_overrides
 
     if isinstance(spec, Arm):
         base = tuning.find_job(spec.base).name
-        job = with_overrides(spec.base, f"{base}-{spec.name}", dict(spec.overrides))
+        job = tuning.with_overrides(spec.base, f"{base}-{spec.name}", dict(spec.overrides))
     else:
         job = tuning.find_job(spec)
     return tuning.with_search(job, method, seed)
 
 
 def _finished(out, job) -> bool:
-    from jaxquad.tuning._checkpoint import load_checkpoint
+    from jaxquad import tuning
 
-    if not os.path.exists(os.path.join(out, "summary.json")):
-        return False
-    ck = load_checkpoint(out)
-    if ck is None:
-        return False
-    meta = ck[0]
-    return (
-        meta["phase"] == "done"
-        and meta["source_hash"] == job.source_hash
-        and meta.get("search") == job.search_settings()
-    )
+    return tuning.is_finished(job, out)
 
 
 def robustness_of(job, gains: dict) -> list:
@@ -166,8 +153,11 @@ def one_run(job_name, method, seed, runs, log=None) -> dict:
 def record(job, out) -> dict:
     """One run's record from its folder: objectives, held-out flights (each flight's ISE
     on the job's plant at every held-out delay), robustness, time."""
+    from jaxquad import tuning
+
     summary = read_json(os.path.join(out, "summary.json"), "tuning summary")
-    held = flights(read_json(os.path.join(out, "heldout.json"), "held-out table"))
+    heldout = read_json(os.path.join(out, "heldout.json"), "held-out table")
+    held = tuning.heldout_flights(heldout)
     rob = read_json(os.path.join(out, "robustness.json"), "robustness")
     timings = read_json(os.path.join(out, "timings.json"), "timings")
     return {
@@ -177,9 +167,9 @@ def record(job, out) -> dict:
         "folder": out,
         "population": job.ga.pop_size,
         "generations": job.generations,
-        "objective_search": summary["objective_ga"],
+        "objective_search": tuning.search_objective(summary),
         "objective_final": summary["objective_final"],
-        "kept": summary["kept"],
+        "kept": tuning.kept_name(summary),
         "heldout": {
             "lost": sum(v is None for f in held.values() for v in f),
             "flights": sum(len(f) for f in held.values()),
@@ -198,50 +188,22 @@ def _margin(v) -> float:
     return -math.inf if v is None else v
 
 
-def flights(heldout, plant=None) -> dict:
-    """{"path|plant|delay|law": [each flight's ISE, None where it diverged]} of a
-    heldout.json, on ``plant`` (default the job's, its first) at every held-out delay."""
-    plant = plant or heldout["plants"][0]
-    return {
-        f"{name}|{c['plant']}|{c['delay']:g}|{c['law']}": c["ise"]
-        for name, block in heldout["paths"].items()
-        for c in block["cells"]
-        if c["plant"] == plant
-    }
+def evidence(rec):
+    """A run's record as :class:`jaxquad.tuning.RunEvidence`: its held-out flights, its
+    smallest delay margin over its laws (None where a law has none), its corner flights
+    lost."""
+    from jaxquad import tuning
+
+    margins = list(rec["delay_margin"].values())
+    margin = None if any(m is None for m in margins) else min(margins, default=None)
+    return tuning.RunEvidence(rec["flights"], margin, rec["corners_diverged"])
 
 
-def decide(runs_a, runs_b, margins_a, margins_b) -> dict:
-    """The criterion of the module's docstring between two lists of seed runs, paired by
-    position: ``runs_*`` their :func:`flights`, ``margins_*`` each run's smallest delay
-    margin [s] (None: none). Returns {"winner": "a", "b" or None, "by": the rule that
-    decided (or None), "lost": (a's, b's), "flights": of each, "geomean": a's ISE over b's
-    per flight (None without common flights), "margin": (a's, b's) smallest}."""
-    if len(runs_a) != len(runs_b) or not runs_a:
-        raise ValueError("compare.decide: needs the same number of seed runs on each side")
-    lost, total, logs = [0, 0], [0, 0], []
-    for fa, fb in zip(runs_a, runs_b, strict=True):
-        if fa.keys() != fb.keys():
-            raise ValueError("compare.decide: the held-out tables fly different cells")
-        for key, a in fa.items():
-            b = fb[key]
-            lost[0] += sum(v is None for v in a)
-            lost[1] += sum(v is None for v in b)
-            total[0] += len(a)
-            total[1] += len(b)
-            logs += [math.log(x / y) for x, y in zip(a, b, strict=True)
-                     if x is not None and y is not None and x > 0 and y > 0]  # fmt: skip
-    geomean = math.exp(sum(logs) / len(logs)) if logs else None
-    ma = min((_margin(m) for m in margins_a), default=-math.inf)
-    mb = min((_margin(m) for m in margins_b), default=-math.inf)
-    out = {"lost": tuple(lost), "flights": tuple(total), "geomean": geomean,
-           "margin": tuple(None if m == -math.inf else m for m in (ma, mb))}  # fmt: skip
-    if lost[0] != lost[1]:
-        return {"winner": "a" if lost[0] < lost[1] else "b", "by": "flights lost", **out}
-    if geomean is not None and abs(math.log(geomean)) >= -math.log(1 - TIE):
-        return {"winner": "a" if geomean < 1 else "b", "by": "paired ISE", **out}
-    if ma != mb:
-        return {"winner": "a" if ma > mb else "b", "by": "delay margin", **out}
-    return {"winner": None, "by": None, **out}
+def decide(runs_a, runs_b) -> dict:
+    """:func:`jaxquad.tuning.decide` between two lists of run records."""
+    from jaxquad import tuning
+
+    return tuning.decide([evidence(r) for r in runs_a], [evidence(r) for r in runs_b])
 
 
 def aggregate(records) -> dict:
@@ -276,9 +238,7 @@ def aggregate(records) -> dict:
         verdict = None
         if set(runs) == set(METHODS):
             a, b = (runs[m] for m in METHODS)
-            d = decide([r["flights"] for r in a], [r["flights"] for r in b],
-                       [min(map(_margin, r["delay_margin"].values())) for r in a],
-                       [min(map(_margin, r["delay_margin"].values())) for r in b])  # fmt: skip
+            d = decide(a, b)
             winner = {"a": METHODS[0], "b": METHODS[1]}.get(d["winner"])
             verdict = {**d, "winner": winner}
         out[job] = {"methods": per, "decision": verdict}
@@ -302,9 +262,7 @@ def arm_decisions(records, baseline: str) -> dict:
             if not seeds:
                 continue
             a, b = [mine[s] for s in seeds], [base[s] for s in seeds]
-            d = decide([r["flights"] for r in a], [r["flights"] for r in b],
-                       [min(map(_margin, r["delay_margin"].values())) for r in a],
-                       [min(map(_margin, r["delay_margin"].values())) for r in b])  # fmt: skip
+            d = decide(a, b)
             out.setdefault(job, {})[method] = {"seeds": seeds, **d}
     return out
 
@@ -317,14 +275,18 @@ def _ms(v) -> str:
     return "none" if v is None else f"{v * 1e3:g}"
 
 
+def _corners(d) -> str:
+    return f"{d['corners_lost'][0]} / {d['corners_lost'][1]}"
+
+
 def _decision_text(d) -> str:
     if d is None:
         return "not decided (a method not run on the same seeds)"
     gm = "-" if d["geomean"] is None else f"{d['geomean']:.4f}"
     facts = (
-        f"flights lost {d['lost'][0]} / {d['lost'][1]} of {d['flights'][0]}, paired ISE "
-        f"ratio {METHODS[0]}/{METHODS[1]} {gm}, smallest delay margin "
-        f"{_ms(d['margin'][0])} / {_ms(d['margin'][1])} ms"
+        f"flights lost {d['lost'][0]} / {d['lost'][1]} of {d['flights'][0]}, corner flights "
+        f"lost {_corners(d)}, paired ISE ratio {METHODS[0]}/{METHODS[1]} {gm}, smallest delay "
+        f"margin {_ms(d['margin'][0])} / {_ms(d['margin'][1])} ms"
     )
     if d["winner"] is None:
         return f"neither ({facts})"
@@ -337,8 +299,9 @@ def _arm_text(d) -> str:
     by = f", by {d['by']}" if d["by"] else ""
     return (
         f"{who}{by} (seeds {','.join(map(str, d['seeds']))}: flights lost {d['lost'][0]} / "
-        f"{d['lost'][1]} of {d['flights'][0]}, paired ISE arm/baseline {gm}, smallest delay "
-        f"margin {_ms(d['margin'][0])} / {_ms(d['margin'][1])} ms)"
+        f"{d['lost'][1]} of {d['flights'][0]}, corner flights lost {_corners(d)}, paired ISE "
+        f"arm/baseline {gm}, smallest delay margin {_ms(d['margin'][0])} / "
+        f"{_ms(d['margin'][1])} ms)"
     )
 
 
@@ -369,8 +332,9 @@ def markdown(records, agg, arms=None, baseline=None) -> str:
         )
     lines += [
         "",
-        "Decision per job over the seeds both searches finished (the rules of the",
-        "module docstring: flights lost, then paired ISE, then delay margin):",
+        "Decision per job over the seeds both searches finished (the",
+        "rules of jaxquad.tuning.decide: held-out flights lost, then corner flights lost,",
+        "then paired ISE, then delay margin):",
         "",
     ]
     for job, a in agg.items():
@@ -424,19 +388,27 @@ def plan(jobs, seeds, seeds_for, methods) -> list[tuple[str, str, int]]:
             seeds_for.get(j, seeds)) for m in methods]  # fmt: skip
 
 
+def _seeds(text, flag) -> tuple:
+    try:
+        return tuple(parse_seeds(text))
+    except ValueError as e:
+        raise UsageError(f"search: {flag}: {e}") from None
+
+
 def _seeds_for(items) -> dict:
     out = dict(DEFAULT_SEEDS_FOR)
     for item in items:
         job, sep, spec = item.partition("=")
         if not sep:
-            raise SystemExit(f"--seeds-for: expected JOB=SEEDS, got {item!r}")
-        out[job.strip()] = tuple(parse_seeds(spec))
+            raise UsageError(f"search: --seeds-for: expected JOB=SEEDS, got {item!r}")
+        out[job.strip()] = _seeds(spec, "--seeds-for")
     return out
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m benchmarks search", description=__doc__.splitlines()[0],
+    p = Parser(
+        prog="python -m benchmarks search", root="python -m benchmarks",
+        description=__doc__.splitlines()[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )  # fmt: skip
     p.add_argument("--jobs", default=",".join(DEFAULT_JOBS), help="bundled jobs or files")
@@ -471,13 +443,13 @@ def main(argv=None) -> int:
     methods = tuple(m.strip() for m in args.methods.split(","))
     for m in methods:
         if m not in METHODS:
-            raise SystemExit(f"--methods: accepted {', '.join(METHODS)}, got {m!r}")
+            raise UsageError(f"search: --methods: accepted {', '.join(METHODS)}, got {m!r}")
     jobs = [j.strip() for j in args.jobs.split(",")]
     baseline = None
     if args.arm:  # variants of the first job; the first variant is the baseline
         jobs = [parse_arm(a, jobs[0]) for a in args.arm]
         baseline = _job(jobs[0], methods[0], 0).name
-    todo = plan(jobs, tuple(parse_seeds(args.seeds)), _seeds_for(args.seeds_for), methods)
+    todo = plan(jobs, _seeds(args.seeds, "--seeds"), _seeds_for(args.seeds_for), methods)
     kept = kept_records(args.out) if args.keep else {}
     for job_name, method, seed in [] if args.table_only else todo:
         if (_job(job_name, method, seed).name, method, seed) in kept:
@@ -495,4 +467,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from benchmarks.__main__ import main as benchmarks_main  # its one-line errors
+
+    sys.exit(benchmarks_main(["search", *sys.argv[1:]]))

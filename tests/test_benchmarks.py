@@ -171,13 +171,13 @@ def test_crazyflow_peer_tracks_the_helix(tmp_path):
      ["profile", "--scenario", "moon"], ["profile", "--law", "3"], ["profile", "--job", "x"],
      ["profile", "--steps", "0"], ["digest", "--save", "x.txt"], ["digest", "--compare", "no.npz"],
      ["digest", "--rtol", "1e-6"], ["gpu", "--batches", "1,0"], ["gpu", "--wheels", "/nope"],
-     ["throughput", "--no-such-flag"]],
+     ["throughput", "--no-such-flag"], ["tracking", "--law", "3"],
+     ["tracking", "--set", "nope=1"], ["tracking", "--seeds", "x"]],
 )  # fmt: skip
 def test_bad_arguments_are_one_line_and_exit_2(argv, capsys):
-    with pytest.raises(SystemExit) as e:
-        main(argv)
+    assert main(argv) == 2
     err = capsys.readouterr().err
-    assert e.value.code == 2 and err.count("\n") == 1 and "error:" in err, err
+    assert err.count("\n") == 1 and err.startswith("python -m benchmarks: "), err
 
 
 @pytest.mark.parametrize("sub", ["throughput", "jax-peers", "profile", "digest", "gpu"])

@@ -113,6 +113,11 @@ def test_help_shows_defaults_and_gain_names(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: 0-15)" in text and "(default: 0,1,5,10)" in text
     assert "lam (lambda), k_v (kV), k_q (kQ)" in text
+    # the scenario flags' defaults are the scenario's: both shown where they differ
+    paper, flight = jq.Config(), jq.Config.flight()
+    assert f"(default: paper {paper.plant}, flight {flight.plant})" in text
+    assert f"(default: paper {paper.delay}, flight {flight.delay})" in text
+    assert f"(default: {paper.path})" in text and f"(default: {paper.ii_drag})" in text
 
 
 def test_plot_without_matplotlib_fails_before_computing(monkeypatch, capsys):

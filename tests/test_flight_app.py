@@ -13,7 +13,7 @@ from _cli import assert_usage_error, one_line, run_cli
 from _jobs import TINY_WIND, make_job, tiny_config
 
 import jaxquad as jq
-from jaxquad import cli, tuning
+from jaxquad import cli, robustness, tuning
 from jaxquad._summary import format_rows, summarize
 from jaxquad.cli._common import config_from
 
@@ -184,16 +184,32 @@ def test_objective_equals_hand_computation_from_evaluate(tmp_path):
     np.testing.assert_allclose(np.asarray(j), [want, want], rtol=1e-10)
 
 
-def test_corner_draws_are_the_ends_nearest_the_uniform_draws(tmp_path):
-    ranges = "mass_scale = [0.8, 1.2]\ndrag_scale = [0.6, 1.6]\n"
+def test_corner_draws_are_the_robustness_corners_nearest_the_uniform_draws(tmp_path):
+    """With the flight job's ranges, ``draw = "corners"`` draws exactly the four mass/drag
+    corners of jaxquad.robustness, each factor at the end of its range nearer the uniform
+    draw of the same key. Fails if a factor is drawn inside its range, at one end only
+    (a corner missing), or at the end farther from the uniform draw."""
+    flight = tuning.load_job(FLIGHT_TOML)
+    ranges = (
+        f"mass_scale = {list(flight.mass_scale_range)}\n"
+        f"drag_scale = {list(flight.drag_scale_range)}\n"
+    )
     uniform = make_job(tmp_path, TINY + "[randomize]\n" + ranges)
     corners = make_job(tmp_path, TINY + '[randomize]\ndraw = "corners"\n' + ranges, "c.toml")
     n = 64
-    draws = tuning.plant_draws(uniform, n), tuning.plant_draws(corners, n)
-    for u, c, (lo, hi) in zip(*draws, ((0.8, 1.2), (0.6, 1.6)), strict=True):
-        u, c = np.asarray(u), np.asarray(c)
-        np.testing.assert_array_equal(c, np.where(u < (lo + hi) / 2, lo, hi).astype(c.dtype))
-        assert 0.3 < np.mean(c == np.float32(hi)) < 0.7  # both ends, about half each
+    (um, ud), (cm, cd) = (
+        [np.asarray(a) for a in tuning.plant_draws(job, n)] for job in (uniform, corners)
+    )
+    dtype = cm.dtype
+    assert set(zip(cm.tolist(), cd.tolist(), strict=True)) == {
+        (float(dtype.type(m)), float(dtype.type(d))) for m, d in robustness.CORNERS
+    }
+    for u, c, (lo, hi) in zip(
+        (um, ud), (cm, cd), (flight.mass_scale_range, flight.drag_scale_range), strict=True
+    ):
+        other = np.where(c == dtype.type(lo), dtype.type(hi), dtype.type(lo))
+        assert np.all(np.abs(c - u) <= np.abs(other - u))  # the nearer end
+        assert 0.3 < np.mean(c == dtype.type(hi)) < 0.7  # both ends, about half each
     with pytest.raises(tuning.JobError, match="randomize.draw"):
         make_job(tmp_path, TINY + '[randomize]\ndraw = "edges"\n' + ranges, "bad.toml")
 

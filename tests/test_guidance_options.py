@@ -2,18 +2,21 @@
 (docs/model.md §5, §7), checked against independent derivations in float64."""
 
 import math
+import pathlib
 
 import jax
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 import jaxquad as jq
+from jaxquad._io import read_gains
 from jaxquad._paths import path_function, reference
 from jaxquad.cli import main as cli_main
 
 GAINS = jq.Gains(lambda_v=0.8, alpha_v=2.0, mu_v=1.9, lam=17.5, k_v=1.0, k_q=1.6)
 GAINS = jax.tree.map(np.float64, GAINS)
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+FLIGHT_GAINS = read_gains(ROOT / "results" / "tuning" / "flight" / "best_gains.json")
 
 
 def _mat(diag, off):
@@ -127,13 +130,26 @@ def test_cli_rejects_bad_options_in_one_line(args, needle, capsys):
 # --------------------------------------------------------------------------- law 1's start
 
 
-def test_law1_bumpless_start_commands_the_trimmed_air_velocity_and_fades():
-    """W = 10 crosswind, trimmed, air-relative: V_c(0) is the air velocity flown, so the
-    heading command starts at the crab heading, and q fades as q(0) exp(-t / tau)."""
-    tau = 2.0
-    cfg = jq.Config.flight(law=1, law1_start="bumpless", law1_fade=tau, duration=3.0)
+STARTS = ("bumpless", "reference")
+
+
+@pytest.fixture(scope="module")
+def law1_starts():
+    """Law 1 on the flight preset (rigid body, sampled control, rotors), trimmed and
+    crabbed into a W = 10 crosswind, from either start: 2-s flights."""
+    cfg = jq.Config.flight(law=1, law1_start="bumpless", law1_fade=2.0, duration=2.0)
     wind = jq.Wind.create(10.0, turbulence=0.0)
-    tr = jq.rollout(GAINS, cfg, wind)
+    flights = {s: jq.rollout(GAINS, cfg.replace(law1_start=s), wind) for s in STARTS}
+    return cfg, wind, flights
+
+
+def test_law1_bumpless_start_commands_the_trimmed_air_velocity_and_fades(law1_starts):
+    """Trimmed, air-relative: V_c(0) is the air velocity flown, so the heading command
+    starts at the crab heading (the reference start steps it by sigma times the crab
+    angle), and q fades as q(0) exp(-t / tau). Fails if "bumpless" starts with q(0) = 0
+    or fades at another rate than 1 / law1_fade."""
+    cfg, wind, flights = law1_starts
+    tr, plain = flights["bumpless"], flights["reference"]
     ref0 = jq.reference(path_function(cfg), np.float64(0.0))
     air0 = np.asarray(ref0.v[:2]) - np.asarray(tr.wind[0, :2])
     np.testing.assert_allclose(tr.velocity_command[0], air0, rtol=1e-12)
@@ -141,8 +157,8 @@ def test_law1_bumpless_start_commands_the_trimmed_air_velocity_and_fades():
     assert float(tr.heading_command[0]) == pytest.approx(psi0, abs=1e-12)
     assert abs(psi0 - float(ref0.chi)) > 1.0  # the crab angle the reference start steps by
     q = np.asarray(tr.guidance_state)
+    tau = cfg.law1_fade
     np.testing.assert_allclose(q, q[0] * np.exp(-np.asarray(tr.t) / tau)[:, None], atol=1e-9)
-    plain = jq.rollout(GAINS, cfg.replace(law1_start="reference"), wind)
     # the gated heading input h + sigma wrap(chi_c - h), sigma = 1 / (1 + v_min^2 / V_ref^2)
     sigma = 1 / (1 + cfg.v_min**2 / float(np.sum(np.asarray(ref0.v[:2]) ** 2)))
     step = sigma * (float(ref0.chi) - psi0)
@@ -150,38 +166,99 @@ def test_law1_bumpless_start_commands_the_trimmed_air_velocity_and_fades():
     assert not np.asarray(plain.guidance_state).any()
 
 
+def test_law1_bumpless_start_keeps_the_rotors_out_of_saturation(law1_starts):
+    """The start's claim (docs/model.md §5, §22 item 23) at W = 10: from the reference
+    start the yaw demand of the crab-angle heading step saturates the rotors for most of
+    the first 2 s; the bumpless start flies them without one saturated step, its peak
+    yaw demand |u4| two orders of magnitude below. Fails if "bumpless" starts like
+    "reference" (e.g. q(0) = 0, or the fade left out of V_c)."""
+    _, _, flights = law1_starts
+    peak = {s: float(np.abs(np.asarray(flights[s].inputs[:, 3])).max()) for s in STARTS}
+    sat = {s: float(flights[s].saturation) for s in STARTS}
+    assert sat["reference"] > 0.5 and sat["bumpless"] == 0.0, sat
+    assert peak["bumpless"] < 0.01 * peak["reference"], peak
+    assert not bool(flights["bumpless"].diverged)
+
+
 # --------------------------------------------------------------------------- speed loop
 
 
-def _steady_airspeed(v_d, gains, cfg, drag_model: bool) -> float:
-    """The equilibrium of the nonholonomic air-relative plant (V_dot = g tan(theta) - d V,
-    u1 = m g / cos(theta), rho = cos(theta) / g) under the derived I&I law with its
-    commands constant and x3 = 0: docs/model.md §7, solved for V."""
-    d, g = cfg.drag_x, cfg.gravity
-    lam, kv, kq = float(gains.lam), float(gains.k_v), float(gains.k_q)
-
-    def u3(v):
-        th = math.atan(d * v / g)
-        rho = math.cos(th) / g
-        out = -lam * rho * kv * (v - v_d) - (kv + lam * kq) * th
-        if drag_model:
-            out += d * ((lam + kq - d) * th + rho * v * (kv + (d - kq) * (d - lam)))
-        return out
-
-    return brentq(u3, 1e-6, 3 * v_d + 1, xtol=1e-14)
+@pytest.fixture(scope="module")
+def line_speeds():
+    """40-s flights of law 1 on the line (1 m/s, calm air, drag d = 0.35) under both
+    I&I drag models: (config, {ii_drag: trajectory})."""
+    cfg = jq.Config(law=1, path="line", duration=40.0, dt=0.01)
+    return cfg, {
+        m: jq.rollout(GAINS, cfg.replace(ii_drag=m), jq.Wind.calm()) for m in ("none", "nominal")
+    }
 
 
-@pytest.mark.parametrize("ii_drag", ["none", "nominal"])
-def test_steady_airspeed_equals_its_derived_value_on_the_line(ii_drag):
-    cfg = jq.Config(
-        law=1, path="line", wind_coupling="air-relative", ii_drag=ii_drag, duration=90.0,
-        dt=0.01,
-    )  # fmt: skip
-    tr = jq.rollout(GAINS, cfg, jq.Wind.create(5.0, turbulence=0.0))
+def _settled(cfg, tr):
+    """(V, V_d) at the end of a flight, after checking the pitch sits at the plant's
+    drag trim tan(theta) = d V / g (V_dot = g tan(theta) - d V = 0, u1 = m g / cos theta)."""
     v, v_d = float(tr.forward_speed[-1]), float(tr.speed_command[-1])
-    assert v == pytest.approx(_steady_airspeed(v_d, GAINS, cfg, ii_drag == "nominal"), rel=1e-6)
-    deficit = 1 / (1 + cfg.drag_x * (1 / float(GAINS.lam) + float(GAINS.k_q / GAINS.k_v)))
-    if ii_drag == "none":  # the small-angle deficit of docs/model.md §7, to the angle's order
-        assert v / v_d == pytest.approx(deficit, rel=0.02)
-    else:
-        assert v / v_d == pytest.approx(1.0, abs=0.01)
+    theta = math.atan(cfg.drag_x * v / cfg.gravity)
+    assert float(tr.attitude[-1, 1]) == pytest.approx(theta, abs=1e-9)
+    return v, v_d, theta
+
+
+def test_drag_free_law_settles_at_its_deficit(line_speeds):
+    """ii_drag="none" (docs/model.md §7). At an equilibrium with V_d constant and x3 = 0
+    the law's bracket is zero, -lambda rho kV x1 = (kV + lambda kQ) x2 with
+    rho = m / u1 = cos(theta) / g, and the plant's V_dot = 0 gives g tan(theta) = d V.
+    So V_d - V = (1/lambda + kQ/kV) g theta / cos(theta) = D V theta / sin(theta), with
+    D = d (1/lambda + kQ/kV):
+
+        V / V_d = 1 / (1 + D theta / sin(theta))   exactly,
+                ~ 1 / (1 + D)                      to small angles (the deficit of §7),
+
+    which differ by about D theta^2 / (6 (1 + D)) = 7.8e-5 here (theta = 0.036 rad).
+    Fails if the law's x1 or x2 coefficient changes."""
+    cfg, flights = line_speeds
+    v, v_d, theta = _settled(cfg, flights["none"])
+    big_d = cfg.drag_x * (1 / float(GAINS.lam) + float(GAINS.k_q / GAINS.k_v))
+    assert v / v_d == pytest.approx(1 / (1 + big_d * theta / math.sin(theta)), rel=1e-8)
+    assert v / v_d == pytest.approx(1 / (1 + big_d), rel=1e-4)
+
+
+def test_law_with_its_drag_model_settles_at_the_command(line_speeds):
+    """ii_drag="nominal": the law is derived for x1_dot = x2 / rho - d V, so at its
+    equilibrium V = V_d (docs/model.md §7), up to the model's x2 for the plant's sin(x2):
+    theta - sin(theta) = theta^3 / 6 = 7.6e-6 rad of pitch left to the x1 term, about
+    9.5e-5 of V here (at W = 5 crosswind, V_a = 5.1 m/s, it is 2.4e-3). Fails if a drag
+    term's coefficient in x2 or V changes (the d x3 term is zero here:
+    tests/test_model.py's pole test pins it)."""
+    cfg, flights = line_speeds
+    v, v_d, _ = _settled(cfg, flights["nominal"])
+    assert v / v_d == pytest.approx(1.0, abs=1.2e-4)
+
+
+@pytest.fixture(scope="module")
+def observer_speeds():
+    """40-s flights of law 2 on the flight preset (rigid body, rotors, sampled control with
+    its 20 ms delay) on the line, ``ii_drag="observer"``, without gusts, at W = 5 and 10
+    crosswind, on plants whose drag is 0.3x, 1x and 3x the nominal the controller knows:
+    {(W, scale): trajectory}. One compiled loop, the plant's constants traced."""
+    cfg = jq.Config.flight(law=2, path="line", ii_drag="observer", duration=40.0)
+    nominal = cfg.physical()
+    out = {}
+    for w in (5.0, 10.0):
+        for s in (0.3, 1.0, 3.0):
+            phys = nominal._replace(
+                drag_x=nominal.drag_x * s, drag_y=nominal.drag_y * s, drag_z=nominal.drag_z * s
+            )
+            out[w, s] = jq.rollout(FLIGHT_GAINS, cfg, jq.Wind.create(w, turbulence=0.0), phys)
+    return out
+
+
+def test_observer_law_settles_at_the_command_for_any_drag(observer_speeds):
+    """With the observer the equilibrium is V = V_d exactly, whatever the plant's drag
+    (docs/model.md §7): xi_dot = 0 makes delta_hat = -x2 / rho, and the law's x2 terms
+    cancel. The drag-free law settles at 0.32-0.82 V_d over these plants and the nominal
+    law at 0.60-1.31 V_d (``python -m benchmarks tracking --steady``); here every plant
+    flies within 5e-5 of V_d. Fails if the observer's a_f and the law's x2 / rho differ
+    (the observer reading sin(theta) for theta leaves 1.1e-4 at W = 5, 0.3x drag)."""
+    for (w, s), tr in observer_speeds.items():
+        assert not bool(tr.diverged), (w, s)
+        v, v_d = float(tr.forward_speed[-1]), float(tr.speed_command[-1])
+        assert v / v_d == pytest.approx(1.0, abs=5e-5), (w, s, v, v_d)

@@ -1,17 +1,17 @@
 """The code base's shape, as invariants: the CLI on top (nothing imports it), no import
 circle between the library's modules, no x64 switch below the CLI, importing the library
-changes no JAX setting. A file past SOFT_FILE_LINES is flagged (a warning, not a
-failure): one concept per file, split by concept rather than by a line count."""
+changes no JAX setting, no file past MAX_FILE_LINES and no function past
+MAX_FUNCTION_LINES."""
 
 import ast
 import pathlib
 import subprocess
 import sys
-import warnings
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SRC = ROOT / "src" / "jaxquad"
-SOFT_FILE_LINES = 600
+MAX_FILE_LINES = 800  # lines per file
+MAX_FUNCTION_LINES = 100  # lines per function, its docstring included
 
 
 def _library_files():
@@ -121,15 +121,36 @@ def test_the_circle_check_can_fail():
     assert _cycles({"p": {"p.x"}, "p.x": {"p"}}) == []  # a package re-exporting its module
 
 
-def test_long_files_are_flagged():
-    """Not a failure: a file past SOFT_FILE_LINES is worth a look (one concept or two?)."""
-    long = [
-        (str(p.relative_to(ROOT)), p.read_text().count("\n"))
-        for p in sorted(SRC.rglob("*.py"))
-        if p.read_text().count("\n") > SOFT_FILE_LINES
-    ]
-    if long:
-        warnings.warn(f"files past {SOFT_FILE_LINES} lines: {long}", stacklevel=1)
+def _too_long(paths):
+    """[(file, what, lines)] for each file past MAX_FILE_LINES and each function (or
+    method) past MAX_FUNCTION_LINES, counted from ``def`` to its last line."""
+    out = []
+    for p in paths:
+        text = p.read_text()
+        if text.count("\n") > MAX_FILE_LINES:
+            out.append((p.name, "file", text.count("\n")))
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    out.append((p.name, node.name, n))
+    return out
+
+
+def test_files_and_functions_read_in_one_sitting():
+    """No file of the library or the benchmarks past MAX_FILE_LINES, no function past
+    MAX_FUNCTION_LINES: one concept per file, split by concept."""
+    paths = [*sorted(SRC.rglob("*.py")), *sorted((ROOT / "benchmarks").rglob("*.py"))]
+    assert _too_long(paths) == []
+
+
+def test_the_length_check_can_fail(tmp_path):
+    body = "".join(f"    x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES))
+    f = tmp_path / "long.py"
+    f.write_text(f"def f():\n{body}\n\ndef g():\n    return 1\n")
+    assert _too_long([f]) == [("long.py", "f", MAX_FUNCTION_LINES + 1)]
+    f.write_text("x = 1\n" * (MAX_FILE_LINES + 1))
+    assert _too_long([f]) == [("long.py", "file", MAX_FILE_LINES + 1)]
 
 
 def test_model_options_are_declared_once():
@@ -151,7 +172,8 @@ def test_model_options_are_declared_once():
     simulate = build_parser()._subparsers._group_actions[0].choices["simulate"]
     flags = {a.dest: a for a in simulate._actions}
     for name, option in OPTIONS.items():
-        assert tuple(flags[name].choices) == option.values and flags[name].help == option.help
+        assert tuple(flags[name].choices) == option.values
+        assert flags[name].help.startswith(option.help + " (default: ")
     doc = (ROOT / "docs" / "model.md").read_text()
     for name, option in OPTIONS.items():
         values = ", ".join(f'`"{v}"`' for v in option.values)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxquad as jq
-from jaxquad._closed_loop import split
+from jaxquad._closed_loop import Blocks, join, split
 
 GAINS = jq.Gains.paper()
 
@@ -47,6 +47,87 @@ def test_paper_form_has_the_printed_cubic():
     printed = np.sort_complex(np.roots([1, kq + lam, kv + lam * kq, kv]))
     np.testing.assert_allclose(eig, printed, rtol=0, atol=1e-8)
     assert abs(eig.real.max() - (-0.0725)) < 5e-3  # the slow pole the spec points out
+
+
+def _drag_trim(ii_drag="nominal", **fields):
+    """The equilibrium of the I&I law with its drag model (``ii_drag="nominal"``, d = dx =
+    0.35) flying the line at V = 1 m/s with theta* = 0: (f(x*), df/dx(x*), the blocks'
+    indices).
+
+    The design model (docs/model.md §7) is small-angle with rho = m / u1 held constant;
+    the plant's V_dot = g tan(theta) - d V_air and the law's rho = cos(theta) / g agree
+    with it to first order only at theta = 0 (in calm air the drag trim
+    theta* = atan(d V / g) = 0.036 rad moves the poles by 4e-3). The along-heading plant's
+    drag acts on V_air = V - w . h, so a tailwind w = 1 m/s along +X makes theta* = 0 while
+    the drag's rate dV_dot/dV = -d and all three drag terms of the law stay in the
+    Jacobian. The vehicle is on the line (p = p_ref(0), V = 1 along +X, level, rates zero,
+    filters at rest, law 1). The law believes in a drag d V that the tailwind cancels, so
+    it holds V_d < V: Newton steps on the position x (whose lag eps_x sets ||V_c||) and
+    the speed filter's rest value V_d zero theta_ddot and the filter's V_d_dddot.
+    """
+    cfg = jq.Config(path="line", ii_drag=ii_drag, duration=1.0, **fields)
+    wind = jnp.tile(jnp.asarray([1.0, 0.0, 0.0]), (cfg.n_steps + 1, 1))  # steady tailwind
+    vehicle = jnp.asarray([0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # at p_ref(0), V = 1
+    rest = jnp.asarray([1.0, 0.0, 0.0])
+    z2, z3, empty = jnp.zeros(2), jnp.zeros(3), jnp.zeros(0)
+    # the observer at rest: a_f = theta u1 / m = 0, so delta_hat = xi + gamma V = 0
+    observer = jnp.asarray([-cfg.observer_bandwidth * 1.0]) if ii_drag == "observer" else empty
+    x = join(Blocks(vehicle, empty, z2, empty, rest, z3, observer, z3))
+    idx = split(np.arange(x.shape[0]), cfg)
+    unknown = np.array([idx.vehicle[0], idx.speed[0]])
+    residual = np.array([idx.vehicle[6], idx.speed[2]])
+    f = lambda x: jq.vector_field(0.0, x, GAINS, cfg, wind, z2)  # noqa: E731
+    field_and_jacobian = jax.jit(lambda x: (f(x), jax.jacfwd(f)(x)))
+    for _ in range(3):
+        fx, jac = map(np.asarray, field_and_jacobian(x))
+        x = x.at[unknown].add(-np.linalg.solve(jac[np.ix_(residual, unknown)], fx[residual]))
+    return (*map(np.asarray, field_and_jacobian(x)), idx)
+
+
+def test_ii_law_with_its_drag_model_has_designed_poles():
+    """Linearised at the drag trim of :func:`_drag_trim`, the V, theta, theta_dot block
+    of ``ii_drag="nominal"`` has the roots of (s + lambda)(s^2 + kQ s + kV), which holds
+    only if every drag term cancels (docs/model.md §7). Fails if the bracket's d x3 term
+    flips sign or becomes -5 d x3 (the s^2 coefficient moves by 2 d or 6 d), or if a
+    drag term's coefficient in x2 or V changes."""
+    lam, kv, kq = float(GAINS.lam), float(GAINS.k_v), float(GAINS.k_q)
+    fx, jac, idx = _drag_trim()
+    steady = np.zeros_like(fx)
+    steady[idx.vehicle[0]] = 1.0  # x_dot = V_ref: eps steady, every other rate zero
+    held = np.concatenate([idx.vehicle, idx.q, idx.speed, idx.heading])  # not the costs
+    np.testing.assert_allclose(fx[held], steady[held], rtol=0, atol=1e-12)
+    eig = np.sort_complex(np.linalg.eigvals(_block(jac, SPEED_PITCH)))
+    designed = np.sort_complex(np.roots(np.polymul([1, lam], [1, kq, kv])))
+    np.testing.assert_allclose(eig, designed, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("gamma", [0.5, 2.0, 8.0])
+def test_observer_law_has_the_poles_of_its_linear_model(gamma):
+    """``ii_drag="observer"`` linearised at the trim of :func:`_drag_trim` (rho = 1/g,
+    the plant's drag rate d = 0.35 on V): the V, theta, theta_dot, xi block has the
+    eigenvalues of the (x1, x2, x3, delta_hat) model of docs/model.md §7 (xi = delta_hat -
+    gamma V is a change of coordinates), which at d = 0 factors into the designed
+    (s + lambda)(s^2 + kQ s + kV) and the observer's s + gamma. Fails if the law's
+    -(kV + lambda kQ) rho delta_hat term changes sign or coefficient, if the observer's
+    rate misses its a_f, or if the estimate is not xi + gamma V."""
+    lam, kv, kq = float(GAINS.lam), float(GAINS.k_v), float(GAINS.k_q)
+    base = jq.Config(path="line", ii_drag="observer", observer_bandwidth=gamma)
+    fx, jac, idx = _drag_trim("observer", observer_bandwidth=gamma)
+    block = [*SPEED_PITCH, int(idx.observer[0])]
+    assert abs(fx[idx.observer[0]]) < 1e-12  # the observer at rest
+    eig = np.sort_complex(np.linalg.eigvals(_block(jac, block)))
+    d, rho, k = base.drag_x, 1 / base.gravity, kv + lam * kq
+    model = np.array([
+        [-d, 1 / rho, 0, 0], [0, 0, 1, 0],
+        [-lam * rho * kv, -k, -(kq + lam), -k * rho], [-gamma * d, 0, 0, -gamma],
+    ])  # fmt: skip
+    np.testing.assert_allclose(eig, np.sort_complex(np.linalg.eigvals(model)), atol=1e-8)
+    model[:, 0] = [0, 0, -lam * rho * kv, 0]  # d = 0: the designed poles and the observer's
+    designed = np.polymul(np.polymul([1, lam], [1, kq, kv]), [1, gamma])
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(model)), np.sort_complex(np.roots(designed)),
+        atol=1e-9,
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize(

@@ -215,7 +215,7 @@ def test_trim_residual_is_the_documented_one(lateral, path, speed):
     res = np.asarray(trim_residual(ref0.p, ref0, w0, plant, cfg))
     want, psi, phi, theta = _residual_formula(cfg, ref0, np.asarray(w0))
     np.testing.assert_allclose(res, want, atol=1e-12)
-    vehicle, _ = start_vehicle(ref0.p, ref0, w0, plant, cfg)
+    vehicle, _ = start_vehicle(ref0.p, ref0, w0, plant, cfg, trimmed=True)
     np.testing.assert_allclose(np.asarray(vehicle[6:9]), [phi, theta, psi], atol=1e-14)
     np.testing.assert_allclose(np.asarray(vehicle[3:6]), np.asarray(ref0.v), atol=0)
     if lateral == "air" and speed > 0:

@@ -88,25 +88,73 @@ def test_delay_margin_none_when_zero_delay_diverges_and_top_when_none_does():
     assert "diverge already at 0 ms" in robustness.margin_text(None, 0.0, 0.1, 1, 1)
 
 
-def test_delay_walk_reuses_known_costs_and_checks_groups():
-    winds = jq.wind_batch([0.0, 5.0], [0])
-    z = np.zeros(2)
-    dead = jq.Costs(z, z, z, np.array([False, True]), z, z, z, z)
-    known = {robustness.delay_config(DELAY_CFG, 0.0): dead}  # nothing is flown
-    walk = robustness.delay_margins(
-        _gains(), DELAY_CFG, winds, {"calm": np.array([True, False]),
-                                     "windy": np.array([False, True])},
-        max_delay=0.0, known=known,
-    )  # fmt: skip
-    assert walk["delays_flown"] == [0.0]
-    assert walk["groups"]["windy"]["delay_margin"] is None
-    assert walk["groups"]["windy"]["n_diverged"] == 1
-    assert walk["groups"]["calm"]["delay_margin"] == 0.0
-    assert walk["groups"]["calm"]["first_diverged_delay"] is None
+def _known(div_at):
+    """{delay_config(DELAY_CFG, d): Costs whose diverged flags are div_at[d]}."""
+    out = {}
+    for d, div in div_at.items():
+        z = np.zeros(len(div))
+        out[robustness.delay_config(DELAY_CFG, d)] = jq.Costs(z, z, z, np.array(div), z, z, z, z)
+    return out
+
+
+def test_delay_walk_of_groups_reuses_known_costs_and_stops_at_the_last_failure():
+    """Known costs at 0, 5 and 10 ms (nothing is flown): per group the margin is the delay
+    before its own first divergence, and no delay above the last group's first
+    divergence is flown. Fails if the groups share one margin, if a group's count is
+    taken at another delay, or if the walk goes on past 10 ms (it would fly 15 ms)."""
+    winds = jq.wind_batch([0.0, 5.0, 10.0], [0])
+    known = _known(
+        {0.0: [False, False, False], 0.005: [True, False, False], 0.01: [True, True, False]}
+    )
+    groups = {  # "b" first: its walk flies 10 ms before "ab" and "a" are walked
+        "b": np.array([False, True, False]),  # diverges from 10 ms
+        "ab": np.array([True, True, False]),  # from 5 ms (1 of 2), 2 of 2 at 10 ms
+        "a": np.array([True, False, False]),  # from 5 ms
+        "c": np.array([False, False, True]),  # never on the grid 0-10 ms
+    }
+    walk = robustness.delay_margins(_gains(), DELAY_CFG, winds, groups, 0.01, known=known)
+    assert walk["delays_flown"] == [0.0, 0.005, 0.01] and walk["max_delay"] == 0.01
+    g = walk["groups"]
+    assert g["a"] == {"delay_margin": 0.0, "first_diverged_delay": 0.005, "n_diverged": 1,
+                      "n_flights": 1}  # fmt: skip
+    assert g["ab"] == {"delay_margin": 0.0, "first_diverged_delay": 0.005, "n_diverged": 1,
+                       "n_flights": 2}  # fmt: skip
+    assert g["b"] == {"delay_margin": 0.005, "first_diverged_delay": 0.01, "n_diverged": 1,
+                      "n_flights": 1}  # fmt: skip
+    assert g["c"] == {"delay_margin": 0.01, "first_diverged_delay": None, "n_diverged": 0,
+                      "n_flights": 1}  # fmt: skip
+    # a longer grid: every group but "c" has failed by 10 ms, "c" alone would fly 15 ms
+    del groups["c"]
+    walk = robustness.delay_margins(_gains(), DELAY_CFG, winds, groups, 0.015, known=known)
+    assert walk["delays_flown"] == [0.0, 0.005, 0.01] and walk["max_delay"] == 0.015
     with pytest.raises(ValueError, match="boolean mask of shape"):
         robustness.delay_margins(_gains(), DELAY_CFG, winds, {"x": np.array([True])})
     with pytest.raises(ValueError, match="selects no flight"):
-        robustness.delay_margins(_gains(), DELAY_CFG, winds, {"x": np.zeros(2, bool)})
+        robustness.delay_margins(_gains(), DELAY_CFG, winds, {"x": np.zeros(3, bool)})
+
+
+def test_first_failure_walks_up_to_the_first_false_and_no_further():
+    """Fails if the walk skips a failure (it would return 3 for the first grid), calls
+    ``ok`` past the first failure (the walk would fly delays it does not need), or
+    returns anything but None before a failing first value."""
+    asked = []
+
+    def ok(v):
+        asked.append(v)
+        return v not in (2, 4)
+
+    assert robustness.first_failure([0, 1, 2, 3, 4], ok) == (1, 2)
+    assert asked == [0, 1, 2]
+    assert robustness.first_failure([2, 3], ok) == (None, 2)
+    assert robustness.first_failure([0, 1, 3], ok) == (3, None)
+
+
+@pytest.mark.parametrize("laws", [(3,), (), (1, 0)])
+def test_assess_accepts_only_the_config_laws(laws):
+    """Fails if assess lets a law outside jaxquad._config.LAWS (1, 2) through, or flies
+    anything before it says so (no flight here: the error comes first)."""
+    with pytest.raises(ValueError, match=r"^robustness\.laws: accepted 1 and/or 2, got "):
+        robustness.assess(_gains(), DELAY_CFG, _delay_winds(), laws)
 
 
 @pytest.mark.slow

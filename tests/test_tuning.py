@@ -46,23 +46,77 @@ def test_genome_round_trip():
     np.testing.assert_allclose(batch.lam[1], float(g.lam) * np.exp(0.1), rtol=1e-14)
 
 
-@pytest.mark.slow
-def test_refinement_lowers_objective_with_finite_gradients():
-    job = tuning.load_job(SMOKE)
-    single, _ = tuning.make_objective(job)
-    with job.precision():  # the smoke job's float32, as run_job flies it
-        x = tuning.gains_to_genome(jq.Gains.paper(job.dtype)._replace(lam=8.0), job.tune)
-        vg = jax.jit(jax.value_and_grad(single))
-        opt = optax.chain(optax.clip_by_global_norm(1.0), optax.adam(0.05))
-        state = opt.init(x)
-        j0, g0 = vg(x)
-        assert j0.dtype == g0.dtype == np.float32
-        assert np.all(np.isfinite(np.asarray(g0))) and float(jnp.abs(g0).max()) > 0
-        for _ in range(10):
-            j, g = vg(x)
-            upd, state = opt.update(g, state, x)
-            x = optax.apply_updates(x, upd)
-        assert float(single(x)) < 0.95 * float(j0)
+# --------------------------------------------------------------------------- refinement
+
+
+def _sequential_step(state, value_and_grad, objective, opt, lower, upper, backtracks):
+    """The reference line search, one candidate flown at a time (the refinement before its
+    candidates shared one batched call): (state, tries, accepted)."""
+    _, g = value_and_grad(state.params)
+    g = jnp.where(jnp.isfinite(g), g, 0.0)
+    update, opt_state = opt.update(g, state.opt_state, state.params)
+    moved = state._replace(opt_state=opt_state, step=state.step + 1)
+    for k in range(backtracks + 1):
+        cand = jnp.clip(optax.apply_updates(state.params, update * 0.5**k), lower, upper)
+        j = objective(cand)
+        if bool(j < state.objective):
+            return moved._replace(params=cand, objective=jnp.asarray(j, cand.dtype)), k + 1, True
+    return moved, backtracks + 1, False
+
+
+def _table_step(js, backtracks=3, j0=0.0):
+    """One step from x = (0, 0) with the gradient (1, 0) and learning rate 1: Adam's first
+    update is -(1, 0) (m / sqrt(v) = g / |g|, to its eps), so candidate k is (-2^-k, 0).
+    The objective gives candidate k the J ``js[k]`` (by nearest x_0). Returns (start,
+    new state, row, candidates flown)."""
+    opt = _refine.optimizer(1.0, 10.0)
+    x0 = jnp.zeros(2)
+    state = _refine.init(x0, j0, opt)
+    at = -(0.5 ** np.arange(len(js)))
+    flown = []
+
+    def objectives(cands):
+        flown.append(np.asarray(cands))
+        nearest = np.abs(np.asarray(cands)[:, :1] - at[None, :]).argmin(axis=1)
+        return jnp.asarray(np.asarray(js)[nearest])
+
+    def value_and_grad(x):
+        return jnp.asarray(j0), jnp.asarray([1.0, 0.0])
+
+    lower, upper = jnp.full(2, -5.0), jnp.full(2, 5.0)
+    new, row = _refine.step(state, value_and_grad, objectives, opt, lower, upper, backtracks)
+    return state, new, row, flown
+
+
+def test_refine_step_keeps_the_first_improving_candidate():
+    """Of candidates with J 5, -0.1, -0.2, -0.3 against J(x) = 0 the second is kept: the
+    first that improves, not the best; all four fly in one call, each x + u / 2^k.
+    Fails if the best candidate is kept, if a worse one is accepted, or if the candidates
+    are not the halvings of one update."""
+    state, new, row, flown = _table_step([5.0, -0.1, -0.2, -0.3])
+    (cands,) = flown  # one batched call
+    np.testing.assert_allclose(cands[:, 0], [-1.0, -0.5, -0.25, -0.125], rtol=1e-7)
+    np.testing.assert_array_equal(cands[:, 1], 0.0)
+    np.testing.assert_array_equal(np.asarray(new.params), cands[1])
+    assert float(new.objective) == row["objective"] == -0.1
+    assert (row["tries"], row["accepted"], int(new.step)) == (2, True, 1)
+    _, first, row, _ = _table_step([-2.0, -3.0, -4.0, -5.0])  # the full step improves
+    assert row["tries"] == 1 and float(first.objective) == -2.0
+    assert float(first.params[0]) == pytest.approx(-1.0, rel=1e-7)
+
+
+def test_refine_step_without_a_strictly_lower_j_is_rejected_and_moves_no_parameter():
+    """J equal to J(x), above it or NaN is no improvement: the step is rejected, params and
+    J stay bitwise as they were, only the step count and Adam's moments move. Fails if an
+    equal or worse J is accepted, or if a rejected step updates the parameters."""
+    state, new, row, _ = _table_step([1.0, 0.0, float("nan"), 0.5], j0=0.0)
+    assert (row["accepted"], row["tries"], row["objective"]) == (False, 4, 0.0)
+    np.testing.assert_array_equal(np.asarray(new.params), np.asarray(state.params))
+    assert float(new.objective) == float(state.objective) and int(new.step) == 1
+    mu = np.asarray(new.opt_state[1][0].mu)  # Adam's first moment: (1 - b1) g
+    np.testing.assert_allclose(mu, [0.1, 0.0], rtol=1e-12)
+    _, new, row, _ = _table_step([0.0], backtracks=0, j0=0.0)  # equal J, no backtracking
+    assert not row["accepted"] and float(new.params[0]) == 0.0
 
 
 def _cliff(x):
@@ -72,27 +126,70 @@ def _cliff(x):
     return jnp.where(x[0] < 1.0, bowl, 1e4)
 
 
-def test_refinement_never_returns_a_j_above_its_start():
+def test_refine_steps_match_the_sequential_line_search_and_lower_j_strictly():
+    """Steps on the cliff bowl: each accepted step's J is strictly below the last and is
+    J of its params; the steps that backtrack (the full step crosses the cliff) choose,
+    bitwise, what the one-at-a-time line search chooses. Fails if a worse or equal J is
+    accepted, if the best candidate is kept, or if the batched candidates differ from the
+    sequential ones."""
     opt = _refine.optimizer(0.5, 10.0)  # steps of about 0.5: the first crosses the cliff
     value_and_grad, cliff = jax.jit(jax.value_and_grad(_cliff)), jax.jit(_cliff)
     lower, upper = jnp.full(2, -5.0), jnp.full(2, 5.0)
     x0 = jnp.asarray([0.8, 0.0])
-    state = _refine.init(x0, cliff(x0), opt)
-    j0, rows = float(state.objective), []
-    for _ in range(6):
-        state, row = _refine.step(state, value_and_grad, cliff, opt, lower, upper, 3)
+    state = ref = _refine.init(x0, cliff(x0), opt)
+    rows = []
+    for _ in range(8):
+        last = float(state.objective)
+        ref, tries, accepted = _sequential_step(ref, value_and_grad, cliff, opt, lower, upper, 3)
+        state, row = _refine.step(state, value_and_grad, jax.vmap(_cliff), opt, lower, upper, 3)
         rows.append(row)
-        assert float(cliff(state.params)) == row["objective"] <= j0
-        if not row["accepted"]:
+        np.testing.assert_array_equal(np.asarray(state.params), np.asarray(ref.params))
+        # J of the same params, batched or not: equal to the summation order's last bit
+        assert float(state.objective) == row["objective"]
+        assert row["objective"] == pytest.approx(float(ref.objective), rel=1e-15, abs=0)
+        assert (row["tries"], row["accepted"]) == (tries, accepted)
+        assert row["objective"] == pytest.approx(float(cliff(state.params)), rel=1e-15, abs=0)
+        assert (row["objective"] < last) if accepted else (row["objective"] == last)
+        if not accepted:
             break
-    assert any(r["accepted"] for r in rows) and any(r["tries"] > 1 for r in rows)
-    assert float(state.params[0]) < 1.0 and float(state.objective) < j0  # still below the cliff
-    # plain Adam from the same start crosses it and stays over it
-    x, s = x0, opt.init(x0)
-    for _ in range(6):
-        upd, s = opt.update(jax.grad(_cliff)(x), s, x)
-        x = x + upd
-    assert float(_cliff(x)) == 1e4
+    assert any(r["accepted"] and r["tries"] > 1 for r in rows)  # some step backtracked
+    assert float(state.params[0]) < 1.0 and rows[-1]["objective"] < float(cliff(x0))
+
+
+@pytest.mark.slow
+def test_refine_through_the_simulator_is_the_sequential_line_search():
+    """_refine.step on the smoke job's objective (its float32, its population objective
+    flying the candidates): every step chooses bitwise what the one-at-a-time line search
+    (the single-genome objective) chooses, each accepted step strictly lowers J, and J
+    falls. Fails if the batched candidates or their choice differ from the sequential."""
+    job = tuning.load_job(SMOKE)
+    single, population = tuning.make_objective(job)
+    with job.precision():
+        x = tuning.gains_to_genome(jq.Gains.paper(job.dtype)._replace(lam=8.0), job.tune)
+        vg = jax.jit(jax.value_and_grad(single))
+        opt = _refine.optimizer(0.05, 1.0)
+        lower, upper = (
+            jnp.log(jnp.asarray(job.lower, x.dtype)),
+            jnp.log(jnp.asarray(job.upper, x.dtype)),
+        )
+
+        def objectives(genomes):
+            return population(genomes)[0]
+
+        j0 = _refine.start_objective(x, objectives, 3)
+        assert float(j0) == float(single(x))
+        state = ref = _refine.init(x, j0, opt)
+        for _ in range(4):
+            last = float(state.objective)
+            ref, tries, accepted = _sequential_step(ref, vg, single, opt, lower, upper, 3)
+            state, row = _refine.step(state, vg, objectives, opt, lower, upper, 3)
+            np.testing.assert_array_equal(np.asarray(state.params), np.asarray(ref.params))
+            assert float(state.objective) == float(ref.objective) == row["objective"]
+            assert (row["tries"], row["accepted"]) == (tries, accepted)
+            assert row["objective"] < last if accepted else row["objective"] == last
+            assert np.isfinite(row["grad_norm"]) and row["grad_norm"] > 0
+        assert state.params.dtype == np.float32
+        assert float(single(state.params)) == float(state.objective) < 0.99 * float(j0)
 
 
 @pytest.mark.slow
@@ -382,7 +479,7 @@ def test_report_names_gains_symbols_heldout_table_and_penalty(tmp_path, layout):
     else:  # a heldout.json written before jobs had several paths still reads
         heldout.update(rows)
     summary = {
-        "tuned_fields": ["lambda_v", "lam", "k_v", "k_q"], "objective_ga": 0.3,
+        "tuned_fields": ["lambda_v", "lam", "k_v", "k_q"], "objective_search": 0.3,
         "objective_refined": 0.25, "kept": "refined", "objective_paper": 500.0,
         "objective_paper_note": "mostly penalty", "penalty": 1e4,
     }  # fmt: skip
@@ -403,6 +500,24 @@ def test_report_names_gains_symbols_heldout_table_and_penalty(tmp_path, layout):
     assert ("path helix (trained on):" in lines) == (layout == "paths")
     assert "objective J (training winds): GA 0.3" in text
     assert "divergence penalty config.penalty = 10000 m^2, not a measured error" in lines[-1]
+
+
+def test_report_reads_summaries_before_and_after_the_search_names(tmp_path):
+    """summary.json names J of the search's best ``objective_search`` and the kept search
+    by its method; a summary from before (``objective_ga``, ``kept: "ga"`` for a CMA-ES
+    run) reads the same. Fails if either layout is not read, or the old "ga" is shown for
+    a CMA-ES search."""
+    heldout = {"seeds": [1], "turbulence": 0.2, "paper_gains": jq.Gains.paper().to_dict(),
+               "tuned": [], "paper": []}  # fmt: skip
+    (tmp_path / "best_gains.json").write_text(json.dumps(jq.Gains.paper().to_dict()))
+    (tmp_path / "heldout.json").write_text(json.dumps(heldout))
+    common = {"tuned_fields": ["lam"], "objective_refined": 0.5,
+              "search": {"method": "cmaes", "seed": 0, "sigma": 0.25}}  # fmt: skip
+    for summary in ({**common, "objective_search": 0.25, "kept": "cmaes"},
+                    {**common, "objective_ga": 0.25, "kept": "ga"}):  # fmt: skip
+        (tmp_path / "summary.json").write_text(json.dumps(summary))
+        text = tuning.report(str(tmp_path))
+        assert "objective J (training winds): CMA-ES 0.25, refined 0.5, kept cmaes" in text
 
 
 def test_convergence_plot_skipped_with_a_note_without_matplotlib(tmp_path, monkeypatch):
@@ -473,9 +588,78 @@ def test_a_job_without_refinement_flies_no_single_genome_objective(tmp_path, mon
     out = str(tmp_path / "out")
     summary = tuning.run_job(job, out, log=io.StringIO())
     assert summary["objective_refined"] is None and summary["kept"] == "ga"
-    assert summary["objective_final"] == summary["objective_ga"]
+    assert summary["objective_final"] == summary["objective_search"]
     assert open(os.path.join(out, "refine.csv")).read().splitlines()[1:] == []
     assert "no refinement" in tuning.report(out)
+
+
+def _linear_objective(job):
+    """J(x) = sum(x), whose minimum over the log-bounds is their lower corner: (single,
+    population) for a run_job whose refinement then walks to the corner, where every
+    candidate clips to x, J cannot fall, and the refinement stops early."""
+
+    def single(x):
+        return jnp.sum(x)
+
+    def population(xs):
+        return jnp.sum(xs, axis=-1), jnp.asarray(0.0, xs.dtype)
+
+    return jax.jit(single), jax.jit(population)
+
+
+STOPS = TINY.replace("steps = 2", "steps = 12\nlearning_rate = 1.0\nbacktracks = 1")
+
+
+@pytest.fixture
+def linear_run(monkeypatch):
+    """run_job on J = sum(x) with stub held-out tables (nothing flies the simulator)."""
+    from jaxquad.tuning import _run
+
+    monkeypatch.setattr(_run, "make_objective", _linear_objective)
+    monkeypatch.setattr(_finish, "heldout_tables", lambda job, tuned, dtype: {})
+    monkeypatch.setattr(_finish, "_convergence_plot", lambda ctx, meta, summary: None)
+    return _run
+
+
+def test_refinement_stops_early_and_a_resume_after_the_stop_flies_no_step(tmp_path, linear_run):
+    """On J = sum(x) each accepted step strictly lowers J until every log-gain sits on its
+    lower bound; the next step finds no lower J and ends the refinement before its 12
+    steps. Killed right after the checkpoint of that stop, a resume flies no further step
+    and gives the uninterrupted run's files. Fails if an equal J is accepted (no stop), if
+    the stop is not kept in the checkpoint, or if the resume steps on."""
+    job = make_job(tmp_path, STOPS)
+    ref = str(tmp_path / "ref")
+    summary = tuning.run_job(job, ref, log=KillAt("no such line"))
+    rows = _checkpoint.load_checkpoint(ref)[0]["refine"]
+    assert 2 <= len(rows) < 12 and not rows[-1]["accepted"]
+    assert all(r["accepted"] for r in rows[:-1])
+    js = [r["objective"] for r in rows]
+    assert all(b < a for a, b in zip(js[:-2], js[1:-1], strict=True)) and js[-1] == js[-2]
+    gains = json.loads(open(os.path.join(ref, "best_gains.json")).read())
+    for name in job.tune:  # the lower corner of the bounds [0.1, 100]
+        assert gains[name] == pytest.approx(0.1, rel=1e-6)
+    assert summary["kept"] == "refined" and summary["objective_final"] == js[-1]
+
+    original = linear_run.checkpoint
+
+    def killed_after_the_stop(ctx, meta, state, refine=None):
+        original(ctx, meta, state, refine)
+        if meta["phase"] == "refine" and meta.get("refine_stopped"):
+            raise KeyboardInterrupt
+
+    out = str(tmp_path / "killed")
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(linear_run, "checkpoint", killed_after_the_stop)
+        with pytest.raises(KeyboardInterrupt):
+            tuning.run_job(job, out, log=KillAt("no such line"))
+    meta = _checkpoint.load_checkpoint(out)[0]
+    assert meta["phase"] == "refine" and meta["refine_stopped"] and meta["refine"] == rows
+    log = KillAt("no such line")
+    tuning.run_job(job, out, resume=True, log=log)
+    assert "resuming tiny at phase refine" in log.lines
+    assert not [line for line in log.lines if "tiny refine [" in line]  # no step flown
+    for name in ("best_gains.json", "summary.json", "history.csv", "refine.csv"):
+        assert open(os.path.join(out, name)).read() == open(os.path.join(ref, name)).read(), name
 
 
 def _float_arrays(out):
@@ -509,7 +693,7 @@ def test_float32_job_flies_float32_in_an_x64_process(tmp_path):
     assert all(_is_float32(r["best"]) and _is_float32(r["best_so_far"]) for r in meta["history"])
     assert all(_is_float32(r["objective"]) for r in meta["refine"])
     j = summary["objective_final"]
-    assert _is_float32(j) and _is_float32(summary["objective_ga"])
+    assert _is_float32(j) and _is_float32(summary["objective_search"])
 
     def evaluate_j(dtype):  # J of the kept gains by hand: evaluate + flight_cost, mean
         g = jq.Gains(**{k: jnp.asarray(v, dtype) for k, v in gains.items()})
@@ -586,9 +770,18 @@ def _tune(job, out, resume=False):
         os.environ, JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0"
     )
     flags = ["--resume"] if resume else []
-    return subprocess.Popen(
-        cmd + flags, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    # stderr to a file, not a pipe nobody reads: a job that writes more than the pipe
+    # holds (XLA's log lines when it loads cached programs) would block on the write
+    log = f"{out}.{'resume' if resume else 'start'}.{time.monotonic_ns()}.err"
+    with open(log, "w") as err:
+        proc = subprocess.Popen(cmd + flags, env=env, stdout=subprocess.DEVNULL, stderr=err)
+    proc.log = log
+    return proc
+
+
+def _err(proc) -> str:
+    with open(proc.log) as fh:
+        return fh.read()
 
 
 def _kill_when(proc, ready, timeout=180):
@@ -617,7 +810,7 @@ def test_kill_and_resume_is_bitwise_identical(tmp_path):
     job = write_job(tmp_path, KILL_JOB)
     ref_out, out = str(tmp_path / "ref"), str(tmp_path / "killed")
     ref = _tune(job, ref_out)
-    assert ref.wait(timeout=300) == 0, ref.stderr.read()
+    assert ref.wait(timeout=300) == 0, _err(ref)
 
     p1 = _tune(job, out)  # killed in the GA phase, right after a checkpoint
     killed_ga = _kill_when(p1, lambda: (m := _phase(out)) is not None and m["phase"] == "ga")
@@ -626,8 +819,8 @@ def test_kill_and_resume_is_bitwise_identical(tmp_path):
     assert killed_ga and killed_rf, "the job finished before it could be killed"
     assert os.path.exists(os.path.join(out, ".lock"))  # a killed job leaves its lock
     p3 = _tune(job, out, resume=True)
-    assert p3.wait(timeout=300) == 0, p3.stderr.read()
-    err = p3.stderr.read()
+    assert p3.wait(timeout=300) == 0, _err(p3)
+    err = _err(p3)
     assert "resuming killme at phase refine" in err and "taking over the stale lock" in err
 
     for name in ("best_gains.json", "heldout.json", "summary.json", "history.csv", "refine.csv"):

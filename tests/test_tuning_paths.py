@@ -318,7 +318,7 @@ def test_tune_default_out_and_explicit_out(tmp_path, monkeypatch):
 
     def fake_run_job(job, out, resume=False, log=None):
         calls.append(out)
-        return {"objective_ga": 1.0, "objective_refined": 0.5, "kept": "refined"}
+        return {"objective_search": 1.0, "objective_refined": 0.5, "kept": "refined"}
 
     monkeypatch.setattr(tuning, "run_job", fake_run_job)
     monkeypatch.setattr(tuning, "report", lambda out: f"report of {out}")

@@ -94,8 +94,11 @@ def test_cmaes_job_outputs_search_and_its_checkpoint(cma_smoke):
     history = open(os.path.join(out, "history.csv")).read().splitlines()
     assert len(history) == 7  # one row per generation
     best = [float(r.split(",")[-1]) for r in history[1:]]
-    assert best == sorted(best, reverse=True) and summary["objective_ga"] == best[-1]
-    assert summary["objective_final"] <= summary["objective_ga"]
+    assert best == sorted(best, reverse=True) and summary["objective_search"] == best[-1]
+    assert summary["objective_final"] <= summary["objective_search"]
+    assert "objective_ga" not in summary  # named after the search, not the GA
+    kept_search = summary["objective_final"] == summary["objective_search"]
+    assert summary["kept"] == ("cmaes" if kept_search else "refined")
     meta, arrays = _checkpoint.load_checkpoint(out)
     assert meta["phase"] == "done" and meta["search"] == summary["search"]
     assert not [k for k in arrays if k.startswith("ga.")]
@@ -147,47 +150,139 @@ def _heldout(ise_by_cell, plants=("rigid-body", "nonholonomic")):
 
 
 def _flights(a1, a2, nh=(1.0, 1.0)):
-    from benchmarks import search as compare
+    return tuning.heldout_flights(_heldout({("rigid-body", 0.045, 2): a1,
+                                            ("rigid-body", 0.02, 2): a2,
+                                            ("nonholonomic", 0.045, 2): list(nh)}))  # fmt: skip
 
-    return compare.flights(_heldout({("rigid-body", 0.045, 2): a1, ("rigid-body", 0.02, 2): a2,
-                                     ("nonholonomic", 0.045, 2): list(nh)}))  # fmt: skip
+
+def _run(flights, margin=0.05, corners=0):
+    return tuning.RunEvidence(flights, margin, corners)
+
+
+def _decide(fa, fb, ma=0.05, mb=0.05, ca=0, cb=0):
+    """decide between one seed run on each side."""
+    return tuning.decide([_run(fa, ma, ca)], [_run(fb, mb, cb)])
 
 
 def test_search_criterion_decides_each_way():
-    from benchmarks import search as compare
-
+    """Each rule in its place. Fails if the other plant's flights are counted, if pooled
+    means replace the per-flight ratios, or if a rule's sign flips."""
     base = _flights([1.0, 2.0], [1.0, 4.0])
     assert set(base) == {"helix|rigid-body|0.045|2", "helix|rigid-body|0.02|2"}  # the job's plant
     # 1. fewer flights lost wins, whatever the ISE (the other plant is not counted)
     worse_but_flies = _flights([3.0, 6.0], [3.0, 12.0], nh=(None, None))
     loses_one = _flights([0.5, None], [0.5, 2.0])
-    d = compare.decide([worse_but_flies], [loses_one], [0.04], [0.06])
+    d = _decide(worse_but_flies, loses_one, 0.04, 0.06)
     assert (d["winner"], d["by"], d["lost"]) == ("a", "flights lost", (0, 1))
-    assert compare.decide([loses_one], [worse_but_flies], [0.06], [0.04])["winner"] == "b"
-    # 2. at equal count the geometric mean of per-flight ratios, counted from 1 %
+    assert _decide(loses_one, worse_but_flies, 0.06, 0.04)["winner"] == "b"
+    # 3. at equal counts the geometric mean of per-flight ratios
     better = _flights([0.9, 1.8], [0.9, 3.6])  # 10 % lower on every flight
-    d = compare.decide([better], [base], [0.03], [0.06])
+    d = _decide(better, base, 0.03, 0.06)
     assert (d["winner"], d["by"]) == ("a", "paired ISE") and d["geomean"] == pytest.approx(0.9)
-    assert compare.decide([base], [better], [0.06], [0.03])["winner"] == "b"
+    assert _decide(base, better, 0.06, 0.03)["winner"] == "b"
     # pooled means call this one worse (3.675 against 3.5 m^2), paired per flight it is
     # 12 % better: one large flight does not outweigh three that improved
     wide, mixed = _flights([1.0, 2.0], [1.0, 10.0]), _flights([0.8, 1.6], [0.8, 11.5])
-    d = compare.decide([mixed], [wide], [0.05], [0.05])
+    d = _decide(mixed, wide)
     assert d["winner"] == "a" and d["geomean"] == pytest.approx((0.8**3 * 1.15) ** 0.25)
-    # 3. within 1 %: the larger smallest delay margin wins, else neither
+    # 4. within 1 %: the larger smallest delay margin wins (none is the smallest), else neither
     close = _flights([1.005, 2.0], [1.0, 3.99])
-    d = compare.decide([close], [base], [0.05], [0.04])
+    d = _decide(close, base, 0.05, 0.04)
     assert (d["winner"], d["by"]) == ("a", "delay margin")
-    assert compare.decide([close], [base], [None], [0.04])["winner"] == "b"
-    assert compare.decide([close], [base], [0.05], [0.05])["winner"] is None
+    assert _decide(close, base, None, 0.04)["winner"] == "b"
+    assert _decide(close, base, 0.05, 0.05)["winner"] is None
     # several seed runs: counts and ratios pool over all of them, paired by position
-    d = compare.decide([base, better], [better, base], [0.05, 0.05], [0.05, 0.05])
+    d = tuning.decide([_run(base), _run(better)], [_run(better), _run(base)])
     assert d["winner"] is None and d["geomean"] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="same number"):
-        compare.decide([base], [base, base], [0.05], [0.05, 0.05])
+        tuning.decide([_run(base)], [_run(base), _run(base)])
+    with pytest.raises(ValueError, match="different cells"):
+        tuning.decide([_run(base)], [_run({"helix|rigid-body|0.045|2": [1.0, 2.0]})])
+    from benchmarks import search as compare
+
     assert compare.plan(["paper", "flight"], (0, 1, 2), {"flight": (0, 1)}, ("ga", "cmaes"))[
         -2:
     ] == [("flight", "ga", 1), ("flight", "cmaes", 1)]
+
+
+@pytest.mark.parametrize(
+    "ratio, winner, by",
+    [(0.99 * (1 - 1e-6), "a", "paired ISE"),  # just past 1 % lower: a wins
+     (0.99 * (1 + 1e-6), "a", "delay margin"),  # just inside: a tie, the margin decides
+     (1 / 0.99 * (1 - 1e-6), "a", "delay margin"),  # 1.0101 (over 1.01): still a tie
+     (1 / 0.99 * (1 + 1e-6), "b", "paired ISE")],  # just past 1 % higher: b wins
+)  # fmt: skip
+def test_search_criterion_tie_boundary_is_1_percent_either_way(ratio, winner, by):
+    """The tie band is 0.99 < r < 1/0.99, the same with a and b swapped. Fails if the band
+    is measured as |r - 1| < 1 % (then 1.0101 is no tie), if TIE is not 1 %, or if a tie is
+    decided by the ratio. a has the larger delay margin, so a tie goes to a."""
+    b_ise = [1.0, 2.0, 3.0, 5.0]
+    fa = {"c": [ratio * x for x in b_ise]}
+    fb = {"c": b_ise}
+    d = _decide(fa, fb, 0.06, 0.05)
+    assert (d["winner"], d["by"]) == (winner, by) and d["geomean"] == pytest.approx(ratio)
+    swapped = _decide(fb, fa, 0.05, 0.06)  # the same verdict from the other side
+    assert (swapped["winner"], swapped["by"]) == ({"a": "b", "b": "a"}[winner], by)
+
+
+def test_search_criterion_without_common_flights_skips_the_paired_ise():
+    """Equal losses on different flights leave no flight both fly: no ratio (None), and
+    the margin decides, else neither. Fails if the geomean is taken over flights only one
+    side flew (or raises on an empty set), or if an ISE of 0 enters a log."""
+    fa = {"c": [None, 1.0, 0.0], "d": [None]}  # the only flight both fly has ISE 0 on a
+    fb = {"c": [1.0, None, 4.0], "d": [None]}
+    d = _decide(fa, fb, 0.04, 0.05)
+    assert (d["lost"], d["flights"], d["geomean"]) == ((2, 2), (4, 4), None)
+    assert (d["winner"], d["by"]) == ("b", "delay margin")
+    d = _decide(fa, fb, 0.05, 0.05)
+    assert (d["winner"], d["by"], d["geomean"]) == (None, None, None)
+
+
+def test_search_criterion_corners_veto_an_arm_the_paired_ise_prefers():
+    """Rule 2: at equal held-out losses the arm that loses corner flights loses, though its
+    held-out ISE is 5x lower (docs/tuning.md's ii_drag arm); held-out losses still come
+    first. Fails if the corners are ignored (the old rule: the arm wins by paired ISE), or
+    put before the held-out flights lost."""
+    base = _flights([1.0, 2.0], [1.0, 4.0])
+    drag = _flights([0.2, 0.4], [0.2, 0.8])  # 5x lower on every flight
+    d = _decide(drag, base, ca=2, cb=0)
+    assert (d["winner"], d["by"], d["corners_lost"]) == ("b", "corner flights lost", (2, 0))
+    assert d["geomean"] == pytest.approx(0.2)  # reported, but not what decided
+    assert _decide(drag, base, ca=0, cb=0)["by"] == "paired ISE"  # without the corners
+    # summed over seed runs: 1 + 1 against 2 + 0 is a tie, the ISE decides again
+    d = tuning.decide([_run(drag, corners=1), _run(drag, corners=1)],
+                      [_run(base, corners=2), _run(base, corners=0)])  # fmt: skip
+    assert (d["winner"], d["by"], d["corners_lost"]) == ("a", "paired ISE", (2, 2))
+    # fewer held-out flights lost beats fewer corner flights lost
+    loses_one = _flights([0.2, None], [0.2, 0.8])
+    d = _decide(base, loses_one, ca=3, cb=0)
+    assert (d["winner"], d["by"]) == ("a", "flights lost")
+
+
+def test_compare_tables_name_the_corner_veto():
+    """The study's tables record the veto where the rule's output is: an arm that loses
+    corner flights is marked the loser 'by corner flights lost'. Fails if the records'
+    corner counts do not reach the rule."""
+    from benchmarks import search as compare
+
+    def rec(job, corners, ise):
+        flights = _flights(ise, ise)
+        return {"job": job, "method": "ga", "seed": 0, "population": 4, "generations": 2,
+                "objective_search": 1.0, "objective_final": 1.0, "kept": "ga",
+                "heldout": {"lost": 0, "flights": 4}, "flights": flights,
+                "delay_margin": {"1": 0.05, "2": 0.055},
+                "corners_diverged": corners, "seconds": 1.0}  # fmt: skip
+
+    records = [rec("flight-base", 0, [1.0, 2.0]), rec("flight-drag", 2, [0.2, 0.4])]
+    arms = compare.arm_decisions(records, "flight-base")
+    d = arms["flight-drag"]["ga"]
+    assert (d["winner"], d["by"], d["corners_lost"]) == ("b", "corner flights lost", (2, 0))
+    text = compare.markdown(records, compare.aggregate(records), arms, "flight-base")
+    assert (
+        "- flight-drag (ga): the baseline, by corner flights lost (seeds 0: flights lost "
+        "0 / 0 of 4, corner flights lost 2 / 0, paired ISE arm/baseline 0.2000" in text
+    )
+    assert compare.evidence(records[0]).margin == 0.05  # the smallest over the laws
 
 
 def test_compare_keeps_the_records_of_runs_whose_folders_are_gone(tmp_path):

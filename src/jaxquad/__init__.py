@@ -31,7 +31,7 @@ from jaxquad._closed_loop import initial_state, state_size, vector_field
 from jaxquad._config import Config, Physical, scaled_physical
 from jaxquad._cost import Costs
 from jaxquad._devices import use_cpu_cores
-from jaxquad._evaluate import evaluate
+from jaxquad._evaluate import evaluate, lower
 from jaxquad._gains import Gains
 from jaxquad._paths import RefSample, reference, waypoint_path
 from jaxquad._rollout import Trajectory, reference_grid, rollout
@@ -47,6 +47,7 @@ __all__ = [
     "Wind",
     "evaluate",
     "initial_state",
+    "lower",
     "reference",
     "reference_grid",
     "rollout",

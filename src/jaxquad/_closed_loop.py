@@ -30,7 +30,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxquad import _vector
+from jaxquad import _observer, _vector
 from jaxquad._actuators import mix, motor_lag, rotor_commands
 from jaxquad._control import (
     altitude_thrust,
@@ -40,7 +40,13 @@ from jaxquad._control import (
     yaw_torque,
 )
 from jaxquad._cost import cost_integrands
-from jaxquad._dynamics import Plant, air_velocity_xy, plant_model, start_vehicle
+from jaxquad._dynamics import (
+    CACHED_CONFIGS,
+    Plant,
+    air_velocity_xy,
+    plant_model,
+    start_vehicle,
+)
 from jaxquad._filters import filter3, filter3_rest
 from jaxquad._guidance import Law, guidance_law, speed_and_heading_input
 from jaxquad._paths import path_function, reference
@@ -50,20 +56,21 @@ from jaxquad._wind import wind_at
 class Loop(NamedTuple):
     """One Config's closed loop with every option resolved (:func:`build`).
 
-    plant, law: the plant's and the guidance law's functions; rolls: the plant has a roll
-    channel; banks: the side-slip loop commands it (else roll is held at zero); measured:
+    plant, law: the plant's and the guidance law's functions (``plant.rolls``: it has a
+    roll channel); banks: the side-slip loop commands it (else roll is held at zero); measured:
     the bank's turn rate is psi_dot (else the heading command's rate); speed_law: the I&I
-    pitch law with its form and drag model bound; rotors, sampled, integral, trimmed: four
-    rotors, sampled control, the altitude integral, the trimmed start; sizes: the state's
-    block sizes.
+    pitch law with its form and drag model bound; observes: the speed loop's disturbance
+    observer (``ii_drag="observer"``); rotors, sampled, integral, trimmed: four rotors,
+    sampled control, the altitude integral, the trimmed start; sizes: the state's block
+    sizes.
     """
 
     plant: Plant
     law: Law
-    rolls: bool
     banks: bool
     measured: bool
     speed_law: Callable
+    observes: bool
     rotors: bool
     sampled: bool
     integral: bool
@@ -71,32 +78,44 @@ class Loop(NamedTuple):
     sizes: tuple
 
 
-@functools.cache
+@functools.lru_cache(maxsize=CACHED_CONFIGS)
 def build(config) -> Loop:
-    """The :class:`Loop` of a Config: where each option is resolved, once per Config."""
+    """The :class:`Loop` of a Config: where each option is resolved, once per Config (for
+    the last :data:`jaxquad._dynamics.CACHED_CONFIGS` Configs)."""
     plant = plant_model(config)
     rotors, integral = config.actuators == "rotors", config.altitude_ki > 0
+    observes = config.ii_drag == "observer"
     speed_law = functools.partial(
         ii_pitch_torque, form=config.ii_form, drag=config.ii_drag == "nominal"
     )
     return Loop(
         plant=plant,
         law=guidance_law(config),
-        rolls=plant.rolls,
         banks=config.lateral != "none",
         measured=config.lateral_rate == "measured",
         speed_law=speed_law,
+        observes=observes,
         rotors=rotors,
         sampled=config.control == "sampled",
         integral=integral,
         trimmed=config.start == "trim",
-        sizes=(plant.size, 4 if rotors else 0, 2, 1 if integral else 0, 3, 3, 3),
+        sizes=(
+            plant.size,
+            4 if rotors else 0,
+            2,
+            1 if integral else 0,
+            3,
+            3,
+            1 if observes else 0,
+            3,
+        ),
     )
 
 
 class Blocks(NamedTuple):
     """Views of the flat state: vehicle, rotors (4,) or (0,), q (2,), zeta (1,) or (0,),
-    speed filter (3,), heading filter (3,), cost accumulators (3,)."""
+    speed filter (3,), heading filter (3,), the disturbance observer's xi (1,) or (0,),
+    cost accumulators (3,)."""
 
     vehicle: jax.Array
     rotors: jax.Array
@@ -104,6 +123,7 @@ class Blocks(NamedTuple):
     zeta: jax.Array
     speed: jax.Array
     heading: jax.Array
+    observer: jax.Array
     cost: jax.Array
 
 
@@ -116,7 +136,8 @@ def state_size(config) -> int:
     Returns:
         The sum of its blocks' sizes: vehicle (9 nonholonomic / 12 rigid-body), rotor
         thrusts (4 with ``actuators="rotors"``), q (2), zeta (1 with ``altitude_ki > 0``),
-        speed filter (3), heading filter (3), cost accumulators (3).
+        speed filter (3), heading filter (3), observer (1 with ``ii_drag="observer"``),
+        cost accumulators (3).
     """
     return sum(build(config).sizes)
 
@@ -172,14 +193,27 @@ def _roll(b, kin, w, nominal, loop, config):
     return roll_torque(kin.att, kin.rates, nominal, config, phi_c)
 
 
+def _forward_thrust(u1, kin, loop):
+    """The thrust whose tilt drives the forward speed: u1 sin(theta) cos(phi) is the
+    forward force, so rho = m / (u1 cos phi) under the side-slip loop, m / u1 without."""
+    return u1 * kin.trig[1][0] if loop.banks else u1
+
+
+def _estimate(b, kin, config):
+    """The disturbance observer's delta_hat (docs/model.md §7)."""
+    return _observer.estimate(b.observer[0], kin.speed, config.observer_bandwidth)
+
+
 def _demand(b, kin, ref, w, jerk, gains, nominal, loop, config):
     """The controller's u_c = (u1, u2, u3, u4) (docs/model.md §7, §16)."""
     zeta = b.zeta[0] if loop.integral else None
     u1 = altitude_thrust(kin.p[2], kin.vel[2], ref, kin.trig[1], nominal, config, zeta)
-    u2 = _roll(b, kin, w, nominal, loop, config) if loop.rolls else 0 * u1
-    # the forward force is u1 sin(theta) cos(phi): rho = m / (u1 cos phi) with the loop
-    u1_fwd = u1 * kin.trig[1][0] if loop.banks else u1
-    u3 = loop.speed_law(kin.speed, kin.att, kin.rates, u1_fwd, b.speed, jerk, gains, nominal)
+    u2 = _roll(b, kin, w, nominal, loop, config) if loop.plant.rolls else 0 * u1
+    u1_fwd = _forward_thrust(u1, kin, loop)
+    extra = {"disturbance": _estimate(b, kin, config)} if loop.observes else {}
+    u3 = loop.speed_law(
+        kin.speed, kin.att, kin.rates, u1_fwd, b.speed, jerk, gains, nominal, **extra
+    )
     u4 = yaw_torque(kin.att, kin.rates, b.heading, nominal, config)
     return jnp.stack([u1, u2, u3, u4])
 
@@ -215,9 +249,10 @@ def field(x, ref, w, gains, nominal, plant, delta0, config, hold=None):
 def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None, once=None):
     """:func:`field` on the state's :class:`Blocks`, returning the derivative's Blocks:
     what the RK4 scan integrates, so no flat state is split or joined in its loop.
-    ``once``: a run-time one (:func:`jaxquad._vector.computed_once`): the values that many
+    ``once``: a run-time one (:func:`jaxquad._vector.run_time_one`): the values that many
     kernels read (the attitude's trig, the rigid body's body-frame drag) are then computed
-    once per state; the results are the same bit for bit (docs/model.md §10)."""
+    once per state, the same values in a program that XLA fuses otherwise, so a flight's
+    last bits may move (:func:`jaxquad._vector.computed_once`, docs/model.md §10)."""
     loop = build(config)
     kin = loop.plant.kinematics(b.vehicle, w, once)
     cmd = _commands(b, kin, ref, gains, delta0, loop, config)
@@ -233,6 +268,13 @@ def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None, onc
     else:
         u, rotor_dot = act, b.rotors
     zeta_dot = (kin.p[2:3] - ref.p[2:3]) if loop.integral else b.zeta
+    if loop.observes:  # a_f from the thrust applied: at rest the one the law commanded
+        a_f = _observer.forward_acceleration(
+            kin.att[1], _forward_thrust(u[0], kin, loop), nominal.mass
+        )
+        xi_dot = _observer.rate(b.observer, kin.speed, a_f, config.observer_bandwidth)
+    else:
+        xi_dot = b.observer
     db = Blocks(
         loop.plant.derivative(b.vehicle, u, w, plant, kin.trig, once),
         rotor_dot,
@@ -240,6 +282,7 @@ def block_field(b, ref, w, gains, nominal, plant, delta0, config, hold=None, onc
         zeta_dot,
         cmd.speed_dot,
         cmd.heading_dot,
+        xi_dot,
         cost_integrands(kin.p, kin.att[2], ref),
     )
     return db, Signals(cmd.v_c, cmd.speed_in, demand, u)
@@ -271,7 +314,7 @@ def start_state(ref0, w0, gains, config, dtype, plant):
     """:func:`initial_state` for the final plant constants ``plant`` (scales applied)."""
     loop = build(config)
     p0 = ref0.p + jnp.asarray(config.initial_offset, dtype)
-    vehicle, u1_0 = start_vehicle(p0, ref0, w0, plant, config)
+    vehicle, u1_0 = start_vehicle(p0, ref0, w0, plant, config, loop.trimmed)
     kin = loop.plant.kinematics(vehicle, w0)
     psi0 = kin.att[2]
     eps0 = kin.p[:2] - ref0.p[:2]
@@ -281,7 +324,14 @@ def start_state(ref0, w0, gains, config, dtype, plant):
     rotors = jnp.full((4 if loop.rotors else 0,), u1_0 / 4, dtype)
     zeta = jnp.zeros((1 if loop.integral else 0,), dtype)
     h0 = heading0 if loop.trimmed else psi0
-    blocks = (vehicle, rotors, q0, zeta, filter3_rest(speed0), filter3_rest(h0))
+    if loop.observes:  # at rest at the start's thrust: delta_hat(0) = -a_f(0)
+        a_f0 = _observer.forward_acceleration(
+            kin.att[1], _forward_thrust(u1_0, kin, loop), config.mass
+        )
+        xi0 = _observer.start(a_f0, kin.speed, config.observer_bandwidth)[None].astype(dtype)
+    else:
+        xi0 = jnp.zeros((0,), dtype)
+    blocks = (vehicle, rotors, q0, zeta, filter3_rest(speed0), filter3_rest(h0), xi0)
     return join([*blocks, jnp.zeros(3, dtype)]), delta0
 
 

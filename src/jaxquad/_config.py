@@ -52,8 +52,9 @@ OPTIONS = {
         "the I&I speed law: re-derived (the designed poles), or eq. 40 as printed",
     ),
     "ii_drag": Option(
-        ("none", "nominal"),
-        "the I&I law's model: drag-free, or with the nominal drag (no steady speed deficit)",
+        ("none", "nominal", "observer"),
+        "the I&I law's model: drag-free, with the nominal drag (no steady speed deficit at "
+        "that drag), or with a disturbance observer's estimate (none at any drag)",
     ),
     "law2_a_form": Option(("derived", "paper"), "law 2's A_i: derived, or as printed (eq. 17)"),
     "law2_integral": Option(
@@ -191,8 +192,12 @@ class Config:
         law1_start: "reference" (default) or "bumpless": law 1 starts from the flown
             velocity, fading in over ``law1_fade``.
         law1_fade: law 1's bumpless fade time constant [s], > 0.
-        ii_drag: "none" (default; the drag-free I&I model) or "nominal" (with the nominal
-            drag: no steady speed deficit; needs ``ii_form="derived"``).
+        ii_drag: "none" (default; the drag-free I&I model), "nominal" (with the nominal
+            drag: no steady speed deficit at that drag) or "observer" (with the estimate
+            of a first-order disturbance observer: none at any drag); both need
+            ``ii_form="derived"`` (docs/model.md §7).
+        observer_bandwidth: gamma_d, the disturbance observer's bandwidth [1/s], > 0
+            (``ii_drag="observer"``).
         start: "hover" (default; at rest) or "trim" (already flying the reference at t = 0).
         actuators: "ideal" (default; the demand itself) or "rotors" (X mixer, thrust limits,
             motor lag).
@@ -268,6 +273,7 @@ class Config:
     law1_start: str = "reference"
     law1_fade: float = 2.0
     ii_drag: str = "none"
+    observer_bandwidth: float = 2.0
     # flight scenario, docs/model.md §12-16 (defaults keep the idealised loop exactly)
     start: str = "hover"
     actuators: str = "ideal"
@@ -370,11 +376,12 @@ class Config:
                 f"config.law2_a_form='derived', got law2_a_form={self.law2_a_form!r} "
                 "(accepted with law2_a_form='paper': law2_integral='paper')"
             )
-        if self.ii_drag == "nominal" and self.ii_form != "derived":
+        if self.ii_drag != "none" and self.ii_form != "derived":
+            model = {"nominal": "the nominal drag", "observer": "an observed disturbance"}
             raise ValueError(
-                "config.ii_drag: 'nominal' is the derived I&I law with the nominal drag in "
-                f"its model; it needs config.ii_form='derived', got ii_form={self.ii_form!r} "
-                "(accepted with ii_form='paper': ii_drag='none')"
+                f"config.ii_drag: {self.ii_drag!r} is the derived I&I law with "
+                f"{model[self.ii_drag]} in its model; it needs config.ii_form='derived', got "
+                f"ii_form={self.ii_form!r} (accepted with ii_form='paper': ii_drag='none')"
             )
 
     def _check_ranges(self) -> None:
@@ -383,7 +390,7 @@ class Config:
             "kd_z", "kp_psi", "kd_psi", "filter_bandwidth", "v_min", "cos_floor",
             "thrust_max_g", "max_position_error", "max_tilt", "penalty", "mass_scale",
             "drag_scale", "arm_length", "thrust_to_weight", "yaw_moment_ratio",
-            "motor_time_constant", "law1_fade",
+            "motor_time_constant", "law1_fade", "observer_bandwidth",
         ):  # fmt: skip
             _positive(name, getattr(self, name))
         for name in ("drag_x", "drag_y", "drag_z", "thrust_min_g", "delay", "altitude_ki"):

@@ -77,7 +77,9 @@ def yaw_torque(att, rates, heading, phys, config):
     return phys.iz * pd - p * q * (phys.ix - phys.iy)
 
 
-def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: str, drag=False):
+def ii_pitch_torque(
+    speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: str, drag=False, disturbance=None
+):
     """u3 of the I&I speed loop; ``speed_cmd`` = (V_d, V_d_dot, V_d_ddot), ``jerk`` = V_d_dddot.
 
     "derived" (default): the re-derived law, whose linearisation has the designed poles
@@ -95,6 +97,14 @@ def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: s
     drag-free design (docs/model.md §7). It adds to the bracket
 
         d [ x3 + (lambda + kQ - d) x2 + rho V (kV + (d - kQ)(d - lambda)) ]
+
+    ``disturbance`` (``ii_drag="observer"``, "derived" form only): delta_hat, the estimate
+    of an additive forward acceleration in x1_dot = x2 / rho + delta - V_d_dot
+    (:mod:`jaxquad._observer`). Held constant, it enters as the pitch offset rho delta: in
+    y = x2 + rho delta the model is the drag-free one, so the law is the derived one with
+    x2 replaced by y in its x2 term, adding to the bracket
+
+        -(kV + lambda kQ) rho delta_hat
     """
     lam, kv, kq = gains.lam, gains.k_v, gains.k_q
     rho = phys.mass / u1
@@ -107,6 +117,8 @@ def ii_pitch_torque(speed, att, rates, u1, speed_cmd, jerk, gains, phys, form: s
         if drag:
             d = phys.drag_x
             body = body + d * (x3 + (lam + kq - d) * x2 + rho * speed * (kv + (d - kq) * (d - lam)))
+        if disturbance is not None:
+            body = body - (kv + lam * kq) * rho * disturbance
     else:
         body = common - rho * kv * x1 + lam * rho * vd_ddot
     return phys.iy * body - p * r * (phys.iz - phys.ix)

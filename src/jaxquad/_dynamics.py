@@ -21,19 +21,17 @@ from jaxquad import _nonholonomic, _rigid_body
 from jaxquad._trig import cos, sin
 from jaxquad._vehicle import Kinematics, Plant, air_velocity_xy, attitude_trig
 
+CACHED_CONFIGS = 256  # the Configs whose resolved plant, law and loop are kept (LRU)
 PLANT_MODELS = {"nonholonomic": _nonholonomic.model, "rigid-body": _rigid_body.model}
 
 __all__ = ["Kinematics", "Plant", "air_velocity_xy", "attitude_trig"]  # read from here too
 
 
-@functools.cache
+@functools.lru_cache(maxsize=CACHED_CONFIGS)
 def plant_model(config) -> Plant:
-    """The Config's plant with its options bound (cached per Config)."""
+    """The Config's plant with its options bound (cached per Config, for the last
+    :data:`CACHED_CONFIGS` Configs)."""
     return PLANT_MODELS[config.plant](config)
-
-
-def vehicle_size(config) -> int:
-    return plant_model(config).size
 
 
 def kinematics(v, w, config, once=None) -> Kinematics:
@@ -56,20 +54,17 @@ def vehicle_derivative(v, u, w, phys, config, trig=None, once=None):
     return plant_model(config).derivative(v, u, w, phys, trig, once)
 
 
-def initial_vehicle(p0, psi0, config):
-    """Hover at p0 with heading psi0, zero velocity, angles and rates (docs/model.md §4)."""
-    return plant_model(config).hover(p0, psi0)
-
-
-def start_vehicle(p0, ref0, w0, plant, config):
+def start_vehicle(p0, ref0, w0, plant, config, trimmed: bool):
     """The vehicle at t = 0 and the thrust that holds it: (state, u1_0).
 
-    "hover" (docs/model.md §4): at rest at p0, heading chi_ref(0), thrust m g.
-    "trim" (docs/model.md §12): flying the reference velocity, trimmed against the drag
-    by the plant's own trim; the plant's constants.
+    ``trimmed`` is ``config.start == "trim"`` as resolved once by
+    :func:`jaxquad._closed_loop.build` (``Loop.trimmed``). Not trimmed ("hover",
+    docs/model.md §4): at rest at p0, heading chi_ref(0), thrust m g. Trimmed ("trim",
+    docs/model.md §12): flying the reference velocity, trimmed against the drag by the
+    plant's own trim; ``plant``: the plant's constants.
     """
     model = plant_model(config)
-    if config.start == "hover":
+    if not trimmed:
         return model.hover(p0, ref0.chi), plant.mass * plant.gravity
     return model.trim(p0, ref0, w0, plant)
 
@@ -79,7 +74,7 @@ def trim_residual(p0, ref0, w0, plant, config):
     (forward, left, up): what the trim leaves unbalanced (docs/model.md §12). The trim
     balances the drag as if it acted per heading-frame axis; the body-axis drag
     R D R^T with dx != dz does not, so a pitched (or rolled) trim keeps a residual."""
-    state, u1 = start_vehicle(p0, ref0, w0, plant, config)
+    state, u1 = plant_model(config).trim(p0, ref0, w0, plant)
     acc = vehicle_derivative(state, jnp.stack([u1, 0 * u1, 0 * u1, 0 * u1]), w0, plant, config)
     c, s = cos(state[8]), sin(state[8])
     a = acc[3:6]

@@ -122,7 +122,7 @@ def _law2_start(eps0, v_loop0, ref0, gains, *, start):
     return jnp.zeros_like(eps0), law2_delta0(eps0, v_loop0, ref0, gains, start)
 
 
-@functools.cache
+@functools.lru_cache(maxsize=256)  # as jaxquad._dynamics.CACHED_CONFIGS
 def guidance_law(config) -> Law:
     """The Config's law (``law``, and ``law1_start``/``law1_fade`` or ``law2_a_form``,
     ``law2_integral``, ``law2_start``) as a :class:`Law`, resolved once per Config."""

@@ -43,6 +43,7 @@ from jaxquad._cost import final_costs, is_healthy, stats_init, stats_update
 from jaxquad._gains import Gains, check_gains
 from jaxquad._guidance import wrap
 from jaxquad._paths import path_function, reference
+from jaxquad._vector import run_time_one
 from jaxquad._wind import (
     NOISE_BLOCK,
     Wind,
@@ -166,15 +167,14 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
     n, dt = config.n_steps, config.dt
     loop = build(config)
     sampled = loop.sampled
-    once = plant.mass / plant.mass  # a run-time one: jaxquad._vector.computed_once
 
-    def f(x, r, w, hold):
+    def f(x, r, w, hold, once=None):
         return block_field(x, r, w, gains, nominal, plant, delta0, config, hold, once)
 
     def axpy(a, dx, x):  # x + a dx, block by block
         return jax.tree.map(lambda xi, di: xi + a * di, x, dx)
 
-    def actuation(x, k, buf, r, w, valid=True):
+    def actuation(x, k, buf, r, w, valid=True, once=None):
         """Sampled control (docs/model.md §14): the demand at x_k, what reaches the
         actuators this step (the demand of step k - delay), and the new delay line (left
         as it is past the grid, ``valid`` False)."""
@@ -187,16 +187,17 @@ def _step_function(gains, config: Config, nominal, plant, delta0, gp, record, de
     def step(carry, inp):
         x, g, dead, dead_at, buf, stats = carry
         (k, r0, rh, r1), n_k = inp
+        once = run_time_one(k, x.vehicle.dtype)  # jaxquad._vector.computed_once
         valid = k < n  # the last noise block may run past the grid
         g1 = jnp.where(valid, gust_next(g, n_k, gp), g)
         w0, w1 = gp.mean + g, gp.mean + g1
         wh = 0.5 * (w0 + w1)
-        u_k, u_mix, buf1 = actuation(x, k, buf, r0, w0, valid)
+        u_k, u_mix, buf1 = actuation(x, k, buf, r0, w0, valid, once)
         hold = None if u_mix is None else actuator_input(u_mix, config)
-        k1, sig = f(x, r0, w0, hold)
-        k2, _ = f(axpy(dt / 2, k1, x), rh, wh, hold)
-        k3, _ = f(axpy(dt / 2, k2, x), rh, wh, hold)
-        k4, _ = f(axpy(dt, k3, x), r1, w1, hold)
+        k1, sig = f(x, r0, w0, hold, once)
+        k2, _ = f(axpy(dt / 2, k1, x), rh, wh, hold, once)
+        k3, _ = f(axpy(dt / 2, k2, x), rh, wh, hold, once)
+        k4, _ = f(axpy(dt, k3, x), r1, w1, hold, once)
         incr = jax.tree.map(lambda a, b, c, d: a + 2 * b + 2 * c + d, k1, k2, k3, k4)
         x1 = axpy(dt / 6, incr, x)
         kin = loop.plant.kinematics(x1.vehicle, w1)

@@ -24,6 +24,9 @@ import math
 
 import numpy as np
 
+from jaxquad._config import LAWS
+from jaxquad.robustness import check_laws, first_failure
+
 PITCH_LIMIT = 0.6  # rad: the attitude envelope of a small quadrotor (docs/model.md §21)
 ROLL_LIMIT = 0.65  # rad
 ROW_FIELDS = (
@@ -75,6 +78,21 @@ def check_speeds(speeds) -> None:
         raise ValueError(f"expected strictly ascending speeds, got {list(speeds)}")
 
 
+def waypoint_paths(job) -> dict:
+    """The paths of a tuning job's ``[waypoints.NAME]`` tables, to fly as ``paths``.
+
+    Args:
+        job: a :class:`jaxquad.tuning.Job` (e.g. from :func:`jaxquad.tuning.find_job`).
+
+    Returns:
+        {name: :class:`jaxquad._paths.WaypointPath`}, in the job's order (empty if it
+        has none).
+    """
+    from jaxquad.tuning._job import waypoint
+
+    return {name: waypoint(times, points) for name, times, points in job.waypoints}
+
+
 def speed_rows(costs, speeds, n_seeds) -> list[dict]:
     """:data:`ROW_FIELDS` per speed of the costs of ``wind_batch(speeds, seeds)``
     (speed-major); statistics over the flights that flew (None where none flew)."""
@@ -124,12 +142,8 @@ def limits(rows, pitch_limit: float = PITCH_LIMIT, roll_limit: float = ROLL_LIMI
     """
 
     def walk(ok):
-        last = None
-        for r in rows:
-            if not ok(r):
-                return last
-            last = r["wind_speed"]
-        return last
+        last, _ = first_failure(rows, ok)
+        return None if last is None else last["wind_speed"]
 
     def flies(r):
         return r["n_diverged"] == 0
@@ -141,7 +155,7 @@ def limits(rows, pitch_limit: float = PITCH_LIMIT, roll_limit: float = ROLL_LIMI
 
 
 def envelope(
-    gains, config, paths, laws=(1, 2), wind_speeds=(0.0, 5.0, 10.0), seeds=range(16),
+    gains, config, paths, laws=LAWS, wind_speeds=(0.0, 5.0, 10.0), seeds=range(16),
     turbulence: float = 0.2, direction: float = math.pi / 2,
     pitch_limit: float = PITCH_LIMIT, roll_limit: float = ROLL_LIMIT,
 ) -> dict:  # fmt: skip
@@ -155,7 +169,7 @@ def envelope(
         config: the scenario; its ``path`` and ``law`` are replaced per cell.
         paths: {name: path}, a built-in path name or a callable (e.g. a
             :func:`jaxquad.waypoint_path`).
-        laws: the guidance laws, each 1 or 2.
+        laws: the guidance laws, each one of :data:`jaxquad._config.LAWS` (1, 2).
         wind_speeds: the grid of mean wind speeds [m/s], strictly ascending, >= 0.
         seeds: the gust seeds flown at every speed.
         turbulence: the winds' I_h.
@@ -168,16 +182,15 @@ def envelope(
         :data:`CELL_FIELDS` per (path, law), path-major, each with its speed ``rows``.
 
     Raises:
-        ValueError: on an empty path set, a law other than 1 or 2, a bad speed grid, no
+        ValueError: on an empty path set, a law not in ``LAWS``, a bad speed grid, no
             seeds or bad limits (and as :func:`jaxquad.evaluate` does for bad gains).
     """
     import jaxquad as jq
 
-    laws, wind_speeds, seeds = tuple(laws), [float(w) for w in wind_speeds], list(seeds)
+    wind_speeds, seeds = [float(w) for w in wind_speeds], list(seeds)
     if not paths:
         raise ValueError("envelope.paths: name at least one path")
-    if not laws or any(law not in (1, 2) for law in laws):
-        raise ValueError(f"envelope.laws: accepted 1 and/or 2, got {list(laws)}")
+    laws = check_laws(laws, "envelope")
     try:
         check_speeds(wind_speeds)
     except ValueError as e:

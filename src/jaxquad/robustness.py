@@ -39,6 +39,8 @@ import math
 
 import numpy as np
 
+from jaxquad._config import LAWS
+
 DELAY_STEP = 0.005  # s: the grid step (5 ms)
 DELAY_MAX = 0.1  # s: the top of the grid (100 ms)
 MASS_SCALES = (0.8, 1.2)
@@ -51,6 +53,48 @@ ROW_FIELDS = (
 REPORT_FIELDS = ("law", "delay_margin", "nominal", "corners")
 
 # --------------------------------------------------------------------------- input checks
+
+
+def check_laws(laws, where: str) -> tuple:
+    """``laws`` as a tuple, checked: non-empty, each one of :data:`jaxquad._config.LAWS`.
+
+    Args:
+        laws: the guidance laws asked for.
+        where: the caller's name, which the error names (``"{where}.laws"``).
+
+    Returns:
+        ``tuple(laws)``.
+
+    Raises:
+        ValueError: for no laws or a law that is not one of ``LAWS``.
+    """
+    laws = tuple(laws)
+    if not laws or any(law not in LAWS for law in laws):
+        accepted = " and/or ".join(str(law) for law in LAWS)
+        raise ValueError(f"{where}.laws: accepted {accepted}, got {list(laws)}")
+    return laws
+
+
+def first_failure(grid, ok):
+    """Walk ``grid`` upward to its first failure: the rule of the delay margin
+    (docs/model.md §20) and of the envelope's limits (§21).
+
+    Args:
+        grid: the values, in the order walked (ascending).
+        ok: value -> bool, called in order and never past the first value where it is
+            false (so it may fly that value's flights when called).
+
+    Returns:
+        (last, failed): ``failed`` the first value where ``ok`` is false (None if there
+        is none) and ``last`` the value before it (None if the first value fails, the
+        last value if none does).
+    """
+    last = None
+    for v in grid:
+        if not ok(v):
+            return last, v
+        last = v
+    return last, None
 
 
 def _check_number(name, value, minimum=0.0):
@@ -152,9 +196,10 @@ def delay_margins(
 ) -> dict:
     """The delay margin of each group of flights (sampled control forced).
 
-    Walks :func:`delay_grid` upward, one :func:`jaxquad.evaluate` per grid delay, all on
-    one compiled loop (:func:`delay_line`, the delay a traced argument), and stops after
-    the first delay at which every group has a diverged flight.
+    Walks :func:`delay_grid` upward for each group (:func:`first_failure`), flying each
+    grid delay once for all groups (one :func:`jaxquad.evaluate`, all on one compiled
+    loop: :func:`delay_line`, the delay a traced argument), so that no delay above the
+    last group's first divergence is flown.
 
     Args:
         gains: the gain set (scalar :class:`jaxquad.Gains`).
@@ -182,37 +227,27 @@ def delay_margins(
 
     grid = delay_grid(config.dt, max_delay)
     line = delay_line(config, max_delay)
-    n = _n_flights(winds)
-    masks = _groups(groups, n)
-    first = dict.fromkeys(masks)
-    count = dict.fromkeys(masks, 0)
-    flown = []
-    for d in grid:
-        costs = (known or {}).get(delay_config(config, d))
-        if costs is None:
-            costs = jq.evaluate(gains, line, winds, delay=d)  # bitwise delay_config's
-        div = _flat(costs).diverged.astype(bool)
-        flown.append(d)
-        for name, m in masks.items():
-            if first[name] is None and div[m].any():
-                first[name], count[name] = d, int(div[m].sum())
-        if all(v is not None for v in first.values()):
-            break
+    masks = _groups(groups, _n_flights(winds))
+    flown = {}  # {grid delay: diverged (n,)}, in the order flown: a prefix of the grid
+
+    def diverged(d):
+        if d not in flown:
+            costs = (known or {}).get(delay_config(config, d))
+            if costs is None:
+                costs = jq.evaluate(gains, line, winds, delay=d)  # bitwise delay_config's
+            flown[d] = _flat(costs).diverged.astype(bool)
+        return flown[d]
+
     out = {}
     for name, m in masks.items():
-        f = first[name]
-        if f is None:
-            margin = grid[-1]
-        else:
-            i = grid.index(f)
-            margin = grid[i - 1] if i > 0 else None
+        margin, first = first_failure(grid, lambda d, m=m: not diverged(d)[m].any())
         out[name] = {
             "delay_margin": margin,
-            "first_diverged_delay": f,
-            "n_diverged": count[name],
+            "first_diverged_delay": first,
+            "n_diverged": 0 if first is None else int(diverged(first)[m].sum()),
             "n_flights": int(m.sum()),
         }
-    return {"delays_flown": flown, "max_delay": grid[-1], "groups": out}
+    return {"delays_flown": list(flown), "max_delay": grid[-1], "groups": out}
 
 
 def delay_margin(gains, config, winds, max_delay: float = DELAY_MAX) -> float | None:
@@ -342,7 +377,7 @@ def corners(gains, config, winds, line=None) -> dict:
 # --------------------------------------------------------------------------- report
 
 
-def assess(gains, config, winds, laws=(1, 2), max_delay: float = DELAY_MAX, detail=False):
+def assess(gains, config, winds, laws=LAWS, max_delay: float = DELAY_MAX, detail=False):
     """The delay margin and the mass/drag corners of a gain set, per law.
 
     With sampled control and a delay within the grid the corners fly the delay walk's
@@ -354,7 +389,7 @@ def assess(gains, config, winds, laws=(1, 2), max_delay: float = DELAY_MAX, deta
         config: the scenario, flown as ``config.replace(law=law)``; ``mass_scale`` and
             ``drag_scale`` at 1.
         winds: the wind batch.
-        laws: the guidance laws, each 1 or 2.
+        laws: the guidance laws, each one of :data:`jaxquad._config.LAWS` (1, 2).
         max_delay: the top of the delay grid [s] (default 100 ms).
         detail: add "delay_walk" (the result of :func:`delay_margins`) to each entry.
 
@@ -363,18 +398,18 @@ def assess(gains, config, winds, laws=(1, 2), max_delay: float = DELAY_MAX, deta
         "nominal", "corners"} over every flight of ``winds`` (rows as in :func:`corners`).
 
     Raises:
-        ValueError: for no laws or a law other than 1 or 2, a scaled plant, or as
+        ValueError: for no laws or a law not in ``LAWS``, a scaled plant, or as
             :func:`delay_margins` and :func:`corner_costs` do.
     """
-    laws = tuple(laws)
-    if not laws or any(law not in (1, 2) for law in laws):
-        raise ValueError(f"robustness.laws: accepted 1 and/or 2, got {list(laws)}")
+    from jaxquad._closed_loop import build
+
+    laws = check_laws(laws, "robustness")
     _check_nominal_plant(config)
     report = []
     for law in laws:
         cfg = config.replace(law=law)
         line = delay_line(cfg, max_delay)
-        joint = cfg.control == "sampled" and cfg.delay <= line.delay
+        joint = build(cfg).sampled and cfg.delay <= line.delay
         corner = corner_costs(gains, cfg, winds, line=line if joint else None)
         known = {cfg: corner[0][1]} if joint else None  # cfg is its own delay_config
         walk = delay_margins(gains, cfg, winds, None, max_delay, known=known)

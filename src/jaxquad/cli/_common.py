@@ -7,13 +7,12 @@ import argparse
 import math
 import os
 
+from jaxquad.io import Parser as _OneLineParser
+from jaxquad.io import UsageError
+
 PREFIX = "jaxquad: "  # every error the command prints starts so
 SCENARIOS = ("paper", "flight")
 GAIN_NAMES = "lambda_v, alpha_v, mu_v, lam (lambda), k_v (kV), k_q (kQ)"
-
-
-class UsageError(Exception):
-    """A user error: reported as one line on stderr, exit status 2."""
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -25,16 +24,13 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-class Parser(argparse.ArgumentParser):
-    """argparse with defaults shown in --help and errors as :class:`UsageError`."""
+class Parser(_OneLineParser):
+    """:class:`jaxquad.io.Parser` (errors as a one-line :class:`UsageError`) with defaults
+    shown in --help."""
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", _HelpFormatter)
         super().__init__(*args, **kwargs)
-
-    def error(self, message):  # one line, exit 2
-        command = self.prog.removeprefix("jaxquad").strip()
-        raise UsageError(f"{command}: {message}" if command else message)
 
 
 # the Config fields set by number flags (the model options' flags come from OPTIONS):
@@ -47,6 +43,10 @@ NUMBER_FLAGS = (
     ("drag_scale", "plant drag x this (> 0)"),
     ("altitude_ki", "altitude-loop integral gain [1/s^3]"),
     ("law1_fade", "law 1's bumpless fade time constant [s]"),
+    (
+        "observer_bandwidth",
+        "the speed loop's disturbance observer bandwidth [1/s] (ii_drag observer)",
+    ),
     ("lateral_gain", "side-slip feedback k_y [1/s] (> 0)"),
     ("bank_limit", "bank command limit [rad], in (0, pi/2)"),
     ("lateral_drag_ff", "lateral-drag feed-forward weight"),
@@ -90,7 +90,15 @@ def add_scenario_flags(p, gains=True, path=True) -> None:
     model option of ``jaxquad._config.OPTIONS`` (its choices and help from there), the
     number fields, gains, x64; ``path=False`` leaves ``--path`` to the command (one that
     flies several)."""
-    from jaxquad._config import BUILTIN_PATHS, OPTIONS
+    from jaxquad._config import BUILTIN_PATHS, OPTIONS, Config
+
+    scenarios = {"paper": Config(), "flight": Config.flight()}
+
+    def shown(field, text):  # the help with both scenarios' defaults, which --scenario picks
+        values = {name: getattr(cfg, field) for name, cfg in scenarios.items()}
+        if len(set(values.values())) == 1:
+            return f"{text} (default: {values['paper']})"
+        return f"{text} (default: {', '.join(f'{k} {v}' for k, v in values.items())})"
 
     g = p.add_argument_group("scenario (Config fields; a flag left out keeps the scenario's)")
     g.add_argument(
@@ -101,11 +109,11 @@ def add_scenario_flags(p, gains=True, path=True) -> None:
         "for the idealised plant)",
     )  # fmt: skip
     for field, option in OPTIONS.items():
-        g.add_argument(_flag(field), choices=option.values, help=option.help)
+        g.add_argument(_flag(field), choices=option.values, help=shown(field, option.help))
     if path:
-        g.add_argument("--path", choices=BUILTIN_PATHS)
+        g.add_argument("--path", choices=BUILTIN_PATHS, help=shown("path", "reference path"))
     for field, text in NUMBER_FLAGS:
-        g.add_argument(_flag(field), type=float, help=text)
+        g.add_argument(_flag(field), type=float, help=shown(field, text))
     if gains:
         g.add_argument(
             "--gains", default="paper",
@@ -135,7 +143,7 @@ def load_gains(spec: str, overrides=()):
     """'paper' or a gains file (all six fields), then NAME=VALUE overrides."""
     from jaxquad import Gains
     from jaxquad._gains import check_gains
-    from jaxquad._io import read_gains
+    from jaxquad.io import read_gains
 
     gains = Gains.paper() if spec == "paper" else read_gains(spec)
     values = {}
@@ -170,7 +178,7 @@ def parse_list(text: str, flag: str, kind=float) -> list:
 
 def parse_seeds(text: str, flag: str = "seeds") -> list[int]:
     """'0-15' or '0,3,7' (ranges inclusive, ascending) -> list of non-negative ints."""
-    from jaxquad._io import parse_seeds
+    from jaxquad.io import parse_seeds
 
     try:
         return parse_seeds(text)

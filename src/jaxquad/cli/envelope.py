@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+from jaxquad import envelope
 from jaxquad.cli._common import (
     LAWS,
     UsageError,
@@ -37,8 +38,10 @@ def register(sub) -> None:
     )  # fmt: skip
     e.add_argument("--seeds", default="0-15", help="gust seeds, e.g. 0-15 or 0,3,7")
     e.add_argument("--turbulence", type=float, default=0.2, help="I_h (I_v = I_h / 2)")
-    e.add_argument("--pitch-limit", type=float, default=0.6, help="peak pitch limit [rad]")
-    e.add_argument("--roll-limit", type=float, default=0.65, help="peak roll limit [rad]")
+    e.add_argument("--pitch-limit", type=float, default=envelope.PITCH_LIMIT,
+                   help="peak pitch limit [rad]")  # fmt: skip
+    e.add_argument("--roll-limit", type=float, default=envelope.ROLL_LIMIT,
+                   help="peak roll limit [rad]")  # fmt: skip
     e.add_argument("--json", action="store_true", help="print the report as one JSON object")
     e.add_argument("--plot", metavar="FILE.png", help="heatmap of path x wind speed")
     add_scenario_flags(e, path=False)
@@ -51,10 +54,8 @@ def _paths(names, waypoints) -> dict:
     extra = {}
     if waypoints is not None:
         from jaxquad.tuning import find_job
-        from jaxquad.tuning._job import waypoint
 
-        job = find_job(waypoints)
-        extra = {name: waypoint(times, points) for name, times, points in job.waypoints}
+        extra = envelope.waypoint_paths(find_job(waypoints))
     accepted = (*BUILTIN_PATHS, *extra)
     out = {}
     for name in names:
@@ -65,8 +66,6 @@ def _paths(names, waypoints) -> dict:
 
 
 def run(args) -> None:
-    from jaxquad import envelope
-
     try:
         speeds = envelope.parse_speeds(args.wind_speeds)
     except ValueError as e:

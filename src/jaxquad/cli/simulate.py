@@ -52,7 +52,7 @@ def run(args) -> None:
 
 def _result(tr, args, cfg, gains, wall) -> dict:
     """The flight's costs and settings as one JSON-able dict."""
-    from jaxquad._io import config_settings
+    from jaxquad.io import config_settings
 
     diverged = bool(tr.diverged)
     return {

@@ -43,7 +43,6 @@ def register(sub) -> None:
 
 def run(args) -> None:
     from jaxquad import tuning
-    from jaxquad.tuning._report import refinement_text
 
     job = tuning.find_job(args.job)  # it runs in its own dtype (x64 = true: float64)
     job = tuning.with_search(job, args.search, args.search_seed)
@@ -52,6 +51,6 @@ def run(args) -> None:
     summary = tuning.run_job(job, out, resume=args.resume)
     print(tuning.report(out))
     print(
-        f"{job.name}: J {job.search} {summary['objective_ga']:.6g}, "
-        f"{refinement_text(summary)}; {time.perf_counter() - t0:.1f} s; outputs in {out}"
+        f"{job.name}: J {job.search} {summary['objective_search']:.6g}, "
+        f"{tuning.refinement_text(summary)}; {time.perf_counter() - t0:.1f} s; outputs in {out}"
     )

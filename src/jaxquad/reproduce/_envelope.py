@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 
+from jaxquad._config import LAWS
 from jaxquad.reproduce._variants import DIRECTION, TURBULENCE
 
 SPEEDS = "0:15:1"  # m/s: the grid of every panel
@@ -18,12 +19,12 @@ FLIGHT_JOB = "flight"  # whose [waypoints.NAME] paths the flight panels fly besi
 
 
 def _flight_paths() -> dict:
+    from jaxquad.envelope import waypoint_paths
     from jaxquad.tuning import find_job
-    from jaxquad.tuning._job import waypoint
 
     job = find_job(FLIGHT_JOB)
     paths = {name: name for name in job.heldout_paths if name in PAPER_PATHS}
-    paths.update({name: waypoint(t, p) for name, t, p in job.waypoints})
+    paths.update(waypoint_paths(job))
     return paths
 
 
@@ -53,7 +54,7 @@ def run_section(gains: dict, quick: bool, say) -> dict:
     reports, timings = [], []
     for title, g, cfg, paths in panels(gains, quick):
         t0 = time.perf_counter()
-        rep = envelope.envelope(g, cfg, paths, (1, 2), speeds, seeds, TURBULENCE, DIRECTION)
+        rep = envelope.envelope(g, cfg, paths, LAWS, speeds, seeds, TURBULENCE, DIRECTION)
         seconds = time.perf_counter() - t0
         timings.append({"panel": title, "seconds": seconds})
         reports.append({"title": title, "report": rep})

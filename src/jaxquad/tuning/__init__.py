@@ -30,10 +30,15 @@ checkpoint.npz; :func:`report` formats the first three for a reader.
 Modules: ``_job`` (schema, :class:`Job`, its reference paths), ``_values`` (its value
 checks), ``_genome``, ``_objective``, ``_search`` (the two searches),
 ``_checkpoint``, ``_lock``, ``_log``, ``_run`` (phases), ``_refine`` (the refinement),
-``_finish`` (held-out, files, plot), ``_report``. The study that compares searches and
-job variants lives beside the benchmarks (``python -m benchmarks search``).
+``_finish`` (held-out, files, plot), ``_report``, ``_criterion`` (:func:`decide`, the rule
+that chooses between two tunings: the bundled jobs' searches, a job's variants). The study
+that runs the tunings it compares lives beside the benchmarks (``python -m benchmarks
+search``); what it needs of a job is public here: :func:`with_overrides` (a job's variant),
+:func:`is_finished`, :func:`heldout_flights`, :class:`RunEvidence` and :func:`decide`.
 """
 
+from jaxquad.tuning._criterion import RunEvidence, decide, heldout_flights
+from jaxquad.tuning._finish import kept_name, search_objective
 from jaxquad.tuning._genome import LAW_GAINS, gains_to_genome, genome_to_gains
 from jaxquad.tuning._job import (
     DEFAULT_BOUNDS,
@@ -44,6 +49,8 @@ from jaxquad.tuning._job import (
     find_job,
     load_job,
     parse_job,
+    waypoint,
+    with_overrides,
     with_search,
 )
 from jaxquad.tuning._objective import (
@@ -53,8 +60,8 @@ from jaxquad.tuning._objective import (
     plant_draws,
 )
 from jaxquad.tuning._refine import RefineState
-from jaxquad.tuning._report import report
-from jaxquad.tuning._run import run_job
+from jaxquad.tuning._report import refinement_text, report
+from jaxquad.tuning._run import is_finished, run_job
 
 __all__ = [
     "DEFAULT_BOUNDS",
@@ -62,18 +69,27 @@ __all__ = [
     "Job",
     "JobError",
     "RefineState",
+    "RunEvidence",
     "SEARCHES",
     "bundled_jobs",
+    "decide",
     "find_job",
     "flight_cost",
     "gains_to_genome",
     "genome_to_gains",
+    "heldout_flights",
+    "is_finished",
+    "kept_name",
     "load_job",
     "make_objective",
     "objective_settings",
     "parse_job",
     "plant_draws",
+    "refinement_text",
     "report",
     "run_job",
+    "search_objective",
+    "waypoint",
+    "with_overrides",
     "with_search",
 ]

@@ -1,7 +1,10 @@
 """The finish phase: choose the gains, evaluate them on held-out winds, write the outputs.
 
 The search's best (the GA's or CMA-ES's) is kept unless the refinement found a lower
-objective. Held-out evaluation flies the tuned gains on the nominal plant over the
+objective; ``summary.json`` names J of the search's best ``objective_search`` and what
+was kept ``kept``: "refined", or the search's method ("ga", "cmaes"). (Summaries written
+before had ``objective_ga`` and ``kept: "ga"`` whichever the method; :func:`search_objective`
+reads both.) Held-out evaluation flies the tuned gains on the nominal plant over the
 held-out gust seeds, on each held-out path, plant and delay (``[heldout]``), and the
 paper's gains on the job's own plant and delay (:func:`heldout_tables`). Outputs in the job folder:
 
@@ -116,17 +119,32 @@ def heldout_tables(job, tuned: jq.Gains, dtype) -> dict:
     }
 
 
-def _summary(ctx, j_ga, refined, keep) -> dict:
+def search_objective(summary: dict) -> float:
+    """J of the search's best in a summary.json, new (``objective_search``) or old
+    (``objective_ga``, whichever the method)."""
+    return summary["objective_search"] if "objective_search" in summary else summary["objective_ga"]
+
+
+def kept_name(summary: dict) -> str:
+    """What a summary.json kept: "refined" or the search's method; an old summary's
+    ``kept: "ga"`` read as its search's method (summaries before [search]: the GA)."""
+    kept = summary["kept"]
+    if kept == "ga" and "objective_search" not in summary:
+        return (summary.get("search") or {}).get("method", "ga")
+    return kept
+
+
+def _summary(ctx, j_search, refined, keep) -> dict:
     job = ctx.job
     return {
         "job": job.name,
         "laws": list(job.laws),
         "tuned_fields": list(job.tune),
         "search": job.search_settings(),
-        "objective_ga": j_ga,  # the search phase's best, whichever its method
+        "objective_search": j_search,  # the search phase's best
         "objective_refined": finite_or_none(refined["objective"]),
-        "kept": "refined" if keep else "ga",
-        "objective_final": refined["objective"] if keep else j_ga,
+        "kept": "refined" if keep else job.search,  # or the search's method: "ga", "cmaes"
+        "objective_final": refined["objective"] if keep else j_search,
         **paper_objective(job, ctx.population),
         "penalty": job.config.penalty,
         "generations": job.generations,
@@ -198,12 +216,12 @@ def _convergence_plot(ctx, meta, summary) -> None:
 
 def finish(ctx, meta, state) -> dict:
     """Choose, evaluate held-out, write every output file; returns the summary."""
-    j_ga, refined, keep, x_final = _choose(ctx, meta, state)
+    j_search, refined, keep, x_final = _choose(ctx, meta, state)
     tuned = genome_to_gains(x_final, ctx.job.tune, ctx.job.base_gains)
     t0 = time.perf_counter()
     heldout = heldout_tables(ctx.job, tuned, ctx.dtype)
     meta["timings"]["heldout"] = time.perf_counter() - t0  # its compiles included
-    summary = _summary(ctx, j_ga, refined, keep)
+    summary = _summary(ctx, j_search, refined, keep)
     out = ctx.out
     write_json(os.path.join(out, "best_gains.json"), tuned.to_dict())
     write_json(os.path.join(out, "heldout.json"), heldout)

@@ -52,8 +52,9 @@ WAYPOINT_KEYS = ("points", "times")  # the keys of each [waypoints.NAME]
 
 @functools.cache
 def waypoint(times: tuple, points: tuple):
-    """The :class:`jaxquad._paths.WaypointPath` of a job's waypoints, built once per
-    definition (it hashes by value, so equal definitions share compiled functions)."""
+    """The reference path of a job's ``[waypoints.NAME]`` (``times``, ``points``: tuples),
+    :func:`jaxquad.waypoint_path` built once per definition: every caller (the job, the
+    envelope) gets the same path object, so they share its compiled functions."""
     return jq.waypoint_path(times, points)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 
 from jaxquad._io import read_json
+from jaxquad.tuning._finish import kept_name, search_objective
 from jaxquad.tuning._search import LABELS
 
 # Gains field (the name in gains files) -> the paper's symbol (docs/model.md §9)
@@ -46,18 +47,18 @@ def _gains_lines(gains, paper, tuned_fields) -> list[str]:
 
 
 def refinement_text(summary) -> str:
-    """'refined J, kept ga|refined', or 'no refinement' for a job without one."""
+    """'refined J, kept refined|ga|cmaes', or 'no refinement' for a job without one."""
     refined = summary.get("objective_refined")
     if refined is None:
         return "no refinement"
-    return f"refined {refined:.6g}, kept {summary['kept']}"
+    return f"refined {refined:.6g}, kept {kept_name(summary)}"
 
 
 def _objective_line(s) -> str:
     paths = s.get("train_paths") or []
     where = "training winds" + (f" on paths {', '.join(paths)}" if len(paths) > 1 else "")
     method = (s.get("search") or {}).get("method", "ga")  # summaries before [search]: GA
-    line = f"objective J ({where}): {LABELS[method]} {s['objective_ga']:.6g}, "
+    line = f"objective J ({where}): {LABELS[method]} {search_objective(s):.6g}, "
     line += refinement_text(s)
     if s.get("objective_paper") is not None:
         line += f"; paper's gains {s['objective_paper']:.6g}"

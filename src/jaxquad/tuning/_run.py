@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 
 import jax
@@ -127,6 +128,23 @@ def _start(ctx: RunContext, resume: bool):
     return meta, state, arrays
 
 
+def is_finished(job: Job, out: str) -> bool:
+    """Whether ``out`` holds a finished run of ``job``: its summary.json and a checkpoint
+    at phase "done" made by the same job file and search (what ``run_job(job, out,
+    resume=True)`` would only read back)."""
+    if not os.path.exists(os.path.join(out, "summary.json")):
+        return False
+    ck = load_checkpoint(out)
+    if ck is None:
+        return False
+    meta = ck[0]
+    return (
+        meta["phase"] == "done"
+        and meta["source_hash"] == job.source_hash
+        and meta.get("search") == job.search_settings()
+    )
+
+
 def checkpoint(ctx: RunContext, meta, state, refine=None) -> None:
     """The checkpoint, and history.csv as it stands."""
     save_checkpoint(ctx.out, meta, state, refine, prefix=ctx.search.method)
@@ -183,12 +201,14 @@ def _search_phase(ctx: RunContext, meta, state):
 # --------------------------------------------------------------------------- refinement
 
 
-def _refine_start(ctx: RunContext, meta, state, arrays, opt) -> RefineState:
-    """The refinement's state: from the checkpoint, else at the search's best."""
+def _refine_start(ctx: RunContext, meta, state, arrays, opt, objectives) -> RefineState:
+    """The refinement's state: from the checkpoint, else at the search's best (its J from
+    ``objectives``, the candidates' batched objective)."""
     x0 = replicated(jnp.asarray(state.best_x, ctx.dtype))
     template = _refine.init(x0, jnp.asarray(math.inf, ctx.dtype), opt)
     if not any(k.startswith("refine") for k in arrays):
-        return replicated(_refine.init(x0, ctx.single(x0), opt))
+        j0 = _refine.start_objective(x0, objectives, ctx.job.backtracks)
+        return replicated(_refine.init(x0, j0, opt))
     carry = restore(ctx.out, arrays, "refine", template)
     if int(carry.step) != len(meta["refine"]):
         raise damaged(ctx.out, f"refine step {int(carry.step)} but {len(meta['refine'])} rows")
@@ -209,12 +229,17 @@ def _refine_steps(ctx: RunContext, meta, state, arrays) -> RefineState:
     kept iterate as meta["refine_best"] and returns the refinement's state."""
     job = ctx.job
     opt = _refine.optimizer(job.learning_rate, job.clip_norm)
-    carry = _refine_start(ctx, meta, state, arrays, opt)
+
+    def objectives(genomes):  # every candidate of a step in one batched call
+        return ctx.population(genomes)[0]
+
+    carry = _refine_start(ctx, meta, state, arrays, opt, objectives)
     value_and_grad = jax.jit(jax.value_and_grad(ctx.single))
+
     while len(meta["refine"]) < job.refine_steps and not meta.get("refine_stopped"):
         t0 = time.perf_counter()
         carry, row = _refine.step(
-            carry, value_and_grad, ctx.single, opt, ctx.lower, ctx.upper, job.backtracks
+            carry, value_and_grad, objectives, opt, ctx.lower, ctx.upper, job.backtracks
         )
         meta["timings"]["refine"].append(time.perf_counter() - t0)
         meta["refine"].append({"step": len(meta["refine"]), **row})
