@@ -53,9 +53,7 @@ def steady_table(gains, config, speeds, scales, duration: float = 40.0) -> list[
     for w in speeds:
         row = []
         for s in scales:
-            phys = nominal._replace(
-                drag_x=nominal.drag_x * s, drag_y=nominal.drag_y * s, drag_z=nominal.drag_z * s
-            )
+            phys = jq.scaled_physical(nominal, drag_scale=s)
             tr = jq.rollout(gains, cfg, jq.Wind.create(w, turbulence=0.0), phys)
             ratio = float(tr.forward_speed[-1]) / float(tr.speed_command[-1])
             row.append(math.nan if bool(tr.diverged) else ratio)

@@ -244,9 +244,7 @@ def observer_speeds():
     out = {}
     for w in (5.0, 10.0):
         for s in (0.3, 1.0, 3.0):
-            phys = nominal._replace(
-                drag_x=nominal.drag_x * s, drag_y=nominal.drag_y * s, drag_z=nominal.drag_z * s
-            )
+            phys = jq.scaled_physical(nominal, drag_scale=s)
             out[w, s] = jq.rollout(FLIGHT_GAINS, cfg, jq.Wind.create(w, turbulence=0.0), phys)
     return out
 
